@@ -43,8 +43,6 @@ KNOWN_OFF = {
     "co37": "stresses 1.5e-3 off (facet-on-facet augmented Lagrangian)",
     "co38": "7e-3 of max |u|, 10 vs 14 steps (sliding-elastic augmented Lagrangian)",
     "co41": "stresses 1.2e-3 off (sliding-elastic self-contact)",
-    "co52": "72 vs 114 iterations (Broyden variant differs from FEBio's)",
-    "co53": "72 vs 114 iterations (Broyden variant differs from FEBio's)",
     "kb10": "fails at t = 1.6 (facet-on-facet augmented Lagrangian path differs from step 1)",
     "kb11": "4.7e-3 of max |u| (initial contact force differs by 1e-4)",
 }

@@ -12,10 +12,18 @@ pctn < tolerance (and naug ≥ minaug, or naug ≥ maxaug); otherwise λ ← λ 
 tied-elastic: the primary Gauss points are projected
 along the primary normal (ray, as sliding-elastic) at activation; then the vector tie
 g = x_p − y(ρ₀) − g₀ at the Gauss points, g₀ being the gap at activation (FEBio keeps an
-initial gap instead of pulling it closed: co53 matches only that way, 7e-4 of max |u|
-instead of 0.12), integrated over the reference primary surface, ε =
+initial gap instead of pulling it closed: co53 matches only that way), ε =
 penalty · auto-penalty (if on); multipliers always updated with the sliding-elastic test
-(sums of squares).
+(sums of squares). The traction T = λ + ε g is integrated over the *current* primary surface,
+f = [N_a T ; −M_b T] j w with j = |x,ξ × x,η| (as sliding-elastic): co52's first iterate after
+the tie engages (step 11) reproduces FEBio's residual and energy norms to 7 digits only that
+way (with the reference area they differ by 4e-3). The stiffness is ε j w S⊗S plus the
+area-change term, which is entered transposed, K[a, b] += (∂j/∂x_a) w ⊗ S_b T for the primary
+nodes a (the exact derivative puts it at K[b, a]): with the symmetric global matrix of co52/co53
+(whose upper triangle the linear solver uses) only this orientation reproduces FEBio's
+iterates — every iteration of all 21 steps to 7 digits, 114 iterations — while the exact one
+gives 102 iterations and a failed step, and leaving the term out 73. (No reference problem runs
+tied-elastic with a non-symmetric global matrix.)
 """
 from __future__ import annotations
 
@@ -32,6 +40,7 @@ __all__ = ["TiedNodeOnFacet", "TiedElastic"]
 
 class _Tied(ContactInterface):
     always_update = False
+    area_term_transposed = False
 
     def _setup_passes(self, passes):
         self.passes = passes
@@ -74,16 +83,31 @@ class _Tied(ContactInterface):
             Ke = np.zeros((p.m, k, k)) if stiffness else None
             act = np.nonzero(p.facet >= 0)[0]
             if len(act):
-                fa, Ka = tied_kernel(p.Np[act], M[act], g[act], p.lam[act], eps[act], p.A[act],
+                A, dA = self._area(p, x, act)
+                fa, Ka = tied_kernel(p.Np[act], M[act], g[act], p.lam[act], eps[act], A,
                                      stiffness)
                 fe[act] = fa.reshape(len(act), k)
                 if stiffness:
+                    if dA is not None:
+                        # area-change term (f_b / A) ⊗ ∂A/∂x_a, entered transposed as FEBio's
+                        # (module docstring) unless area_term_transposed is False
+                        F = fa.reshape(len(act), k) / A[:, None]
+                        kp3 = dA.shape[1]
+                        if self.area_term_transposed:
+                            Ka[:, :kp3, :] += dA[:, :, None] * F[:, None, :]
+                        else:
+                            Ka[:, :, :kp3] += F[:, :, None] * dA[:, None, :]
                     Ke[act] = Ka
             T = p.lam + eps[:, None] * g
             p.gap = np.linalg.norm(g, axis=1)
             p.tn = np.where(p.facet >= 0, np.linalg.norm(T, axis=1), 0.0)
             out.append((fe, Ke))
         return out
+
+    def _area(self, p: Pass, x, act):
+        """Integration weights of the points ``act`` and their derivative (m, 3·kp) with
+        respect to the primary nodes (None: constant weights)."""
+        return p.A[act], None
 
     def augment(self, x, naug: int) -> bool:
         if self.laugon != 1:
@@ -141,6 +165,9 @@ class TiedElastic(_Tied):
     TYPE = "tied-elastic"
     nodal = False
     always_update = True
+    symmetric = False
+    #: the area-change part of the tangent as FEBio's (True) or the exact derivative (False)
+    area_term_transposed = True
     DEFAULTS = {
         "laugon": 0, "tolerance": 0.1, "gaptol": 0.0, "penalty": 1.0, "auto_penalty": 0,
         "update_penalty": 0, "two_pass": 0, "knmult": 1.0, "search_tol": 0.01,
@@ -173,3 +200,15 @@ class TiedElastic(_Tied):
         g, M = super()._gvec(p, x)
         g0 = getattr(p, "g0", None)
         return (g if g0 is None else g - g0), M
+
+    def _area(self, p: Pass, x, act):
+        """A = j w on the current primary surface, j = |t₁ × t₂|, and ∂A/∂x_a =
+        w (∂N_a/∂ξ t₂ × ν + ∂N_a/∂η ν × t₁), ν = t₁ × t₂ / j."""
+        _, t, n = primary_point(x[p.pnodes_x[act]], p.Np[act], p.dNp[act])
+        j = np.linalg.norm(n, axis=1)
+        nu = n / j[:, None]
+        w = p.S.ip_w[act]
+        dN = p.dNp[act]
+        dA = w[:, None, None] * (dN[:, :, 0, None] * np.cross(t[:, 1], nu)[:, None, :]
+                                 + dN[:, :, 1, None] * np.cross(nu, t[:, 0])[:, None, :])
+        return w * j, dA.reshape(len(act), -1)
