@@ -103,9 +103,12 @@ def test_unsupported_material_uses_reference():
     assert np.isfinite(dom.evaluate(X * 1.1).Ke).all()
 
 
-def test_ogden_nan_input_gives_nan_not_an_exception():
+@pytest.mark.parametrize("mat", ["og", "mr"])
+def test_nan_input_gives_nan_not_an_exception(mat):
+    """A NaN position must come out as a flagged element (the kernels' fast-math is limited to
+    FMA contraction, which keeps NaN semantics)."""
     rng = np.random.default_rng(7)
-    fast, _, X = _pair("hex8", MATS["og"], True, rng)
+    fast, _, X = _pair("hex8", MATS[mat], True, rng)
     x = X.copy()
     x[0, 0, 0] = np.nan
     with pytest.raises(NegativeJacobian):            # J is NaN for element 0: flagged

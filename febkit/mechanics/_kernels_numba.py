@@ -3,11 +3,15 @@ installed; see that module)."""
 import numpy as np
 from numba import njit, prange
 
-opts = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
+#: fastmath: only "contract" (a*b + c as one fused multiply-add, rounded once: ~8 % less CPU
+#: time on the hex8 benchmark); no reassociation and no "no NaN" assumption — a NaN must
+#: still come out as NaN (the solver retries the step on it).
+opts = dict(cache=True, fastmath={"contract"}, error_model="numpy", nogil=True)
 helper = dict(**opts)
 #: the small helpers are inlined into their callers (numba IR inlining): 20 % less CPU time
-#: on the hex8 benchmark, bit-identical results (no fast-math). Inlining the material
-#: functions as well was no faster and made the first compilation 6x longer (112 vs 19 s).
+#: on the hex8 benchmark. Inlining material_point as a whole was no faster and made the first
+#: compilation 6x longer (112 vs 19 s); the scalar Mooney-Rivlin point is inlined into the
+#: element loop (its call with array arguments cost as much as the material itself).
 small = dict(inline="always", **opts)
 VI = np.array([0, 1, 2, 0, 1, 0])
 VJ = np.array([0, 1, 2, 1, 2, 2])
@@ -72,50 +76,129 @@ def mm(A, B, C):
             C[i, j] = s
 
 
-@njit(**helper)
-def dyad_odot(b, alpha, beta, D):
-    """D += alpha b⊗b + beta b⊙b (Voigt components)."""
-    for I in range(6):
-        i, j = VI[I], VJ[I]
-        for K in range(6):
-            k, l = VI[K], VJ[K]
-            D[I, K] += alpha * b[i, j] * b[k, l] + beta * 0.5 * (b[i, k] * b[j, l]
-                                                                 + b[i, l] * b[j, k])
-
-
-@njit(**helper)
-def dev_project(cbar, tau, D, v6):
-    """D = deviatoric projection of (c̄, τ̄) (tensors.deviatoric_tangent); v6 (≥3, 6)
-    scratch."""
-    cI = v6[0]
-    Ic = v6[1]
-    for I in range(6):
-        cI[I] = cbar[I, 0] + cbar[I, 1] + cbar[I, 2]
-        Ic[I] = cbar[0, I] + cbar[1, I] + cbar[2, I]
-    IcI = cI[0] + cI[1] + cI[2]
-    tr = tau[0, 0] + tau[1, 1] + tau[2, 2]
-    s = v6[2]
-    for I in range(6):
-        s[I] = tau[VI[I], VJ[I]]
-    for I in range(3):
-        s[I] -= tr / 3.0
+@njit(**small)
+def sym_odot(b0, b1, b2, b3, b4, b5, alpha, beta, D):
+    """D = alpha b⊗b + beta b⊙b in Voigt components, for a symmetric b given by its Voigt
+    components (00, 11, 22, 01, 12, 02); (b⊙b)_ijkl = ½(b_ik b_jl + b_il b_jk). Written out
+    in scalars: 3x faster than index-table loops over a (3, 3) array."""
+    bv = (b0, b1, b2, b3, b4, b5)
     for I in range(6):
         for K in range(6):
-            D[I, K] = cbar[I, K]
+            D[I, K] = alpha * bv[I] * bv[K]
+    h = 0.5 * beta
+    D[0, 0] += beta * b0 * b0
+    D[1, 1] += beta * b1 * b1
+    D[2, 2] += beta * b2 * b2
+    D[3, 3] += h * (b0 * b1 + b3 * b3)
+    D[4, 4] += h * (b1 * b2 + b4 * b4)
+    D[5, 5] += h * (b0 * b2 + b5 * b5)
+    for I, K, v in ((0, 1, beta * b3 * b3), (1, 2, beta * b4 * b4), (0, 2, beta * b5 * b5),
+                    (0, 3, beta * b0 * b3), (0, 4, beta * b3 * b5), (0, 5, beta * b0 * b5),
+                    (1, 3, beta * b3 * b1), (1, 4, beta * b1 * b4), (1, 5, beta * b3 * b4),
+                    (2, 3, beta * b5 * b4), (2, 4, beta * b4 * b2), (2, 5, beta * b5 * b2),
+                    (3, 4, h * (b3 * b4 + b5 * b1)), (3, 5, h * (b0 * b4 + b5 * b3)),
+                    (4, 5, h * (b3 * b2 + b4 * b5))):
+        D[I, K] += v
+        D[K, I] += v
+
+
+@njit(**small)
+def dev_project(D, t0, t1, t2, t3, t4, t5, iJ):
+    """D ← (deviatoric projection of (c̄ = D, τ̄ = t)) / J, for a symmetric c̄ and τ̄ given
+    by its Voigt components (tensors.deviatoric_tangent; Simo & Taylor 1991 /
+    Holzapfel 2000 §6.6): c̃ = c̄ − ⅓(c̄:1 ⊗ 1 + 1 ⊗ 1:c̄) + ⅑(1:c̄:1) 1⊗1
+    + ⅔ tr τ̄ (I − ⅓ 1⊗1) − ⅔ (dev τ̄ ⊗ 1 + 1 ⊗ dev τ̄); iJ = 1/J."""
+    tr = t0 + t1 + t2
+    s = (t0 - tr / 3.0, t1 - tr / 3.0, t2 - tr / 3.0, t3, t4, t5)
+    cI = (D[0, 0] + D[0, 1] + D[0, 2], D[1, 0] + D[1, 1] + D[1, 2],
+          D[2, 0] + D[2, 1] + D[2, 2], D[3, 0] + D[3, 1] + D[3, 2],
+          D[4, 0] + D[4, 1] + D[4, 2], D[5, 0] + D[5, 1] + D[5, 2])
+    c = (cI[0] + cI[1] + cI[2]) / 9.0 - (2.0 / 9.0) * tr
     for I in range(6):
-        r = cI[I] / 3.0 + (2.0 / 3.0) * s[I]
-        for K in range(3):
-            D[I, K] -= r
-    for K in range(6):
-        r = Ic[K] / 3.0 + (2.0 / 3.0) * s[K]
-        for I in range(3):
-            D[I, K] -= r
-    c = IcI / 9.0 - (2.0 / 9.0) * tr
-    for I in range(3):
-        for K in range(3):
-            D[I, K] += c
-    for I in range(6):
-        D[I, I] += (2.0 / 3.0) * tr * (1.0 if I < 3 else 0.5)
+        rI = cI[I] / 3.0 + (2.0 / 3.0) * s[I]
+        for K in range(6):
+            v = D[I, K]
+            if K < 3:
+                v -= rI
+            if I < 3:
+                v -= cI[K] / 3.0 + (2.0 / 3.0) * s[K]
+                if K < 3:
+                    v += c
+            if I == K:
+                v += (2.0 / 3.0) * tr * (1.0 if I < 3 else 0.5)
+            D[I, K] = v * iJ
+
+
+@njit(**small)
+def mooney_rivlin_point(code, mp, F, a0, sig, D, stiff):
+    """Deviatoric σ̃ and c̃ of the uncoupled Mooney-Rivlin (code 3) and trans iso
+    Mooney-Rivlin (code 4: + the fibre term, Weiss et al. 1996) in scalars (b̃ = J^-2/3 F Fᵀ,
+    τ̄ = 2(c1 + c2 Ĩ1) b̃ − 2 c2 b̃², c̄ = 4 c2 (b̃⊗b̃ − b̃⊙b̃)). Returns J."""
+    F00, F01, F02 = F[0, 0], F[0, 1], F[0, 2]
+    F10, F11, F12 = F[1, 0], F[1, 1], F[1, 2]
+    F20, F21, F22 = F[2, 0], F[2, 1], F[2, 2]
+    J = (F00 * (F11 * F22 - F12 * F21) - F01 * (F10 * F22 - F12 * F20)
+         + F02 * (F10 * F21 - F11 * F20))
+    c1, c2 = mp[0], mp[1]
+    f = J ** (-2.0 / 3.0)
+    b0 = (F00 * F00 + F01 * F01 + F02 * F02) * f
+    b1 = (F10 * F10 + F11 * F11 + F12 * F12) * f
+    b2 = (F20 * F20 + F21 * F21 + F22 * F22) * f
+    b3 = (F00 * F10 + F01 * F11 + F02 * F12) * f
+    b4 = (F10 * F20 + F11 * F21 + F12 * F22) * f
+    b5 = (F00 * F20 + F01 * F21 + F02 * F22) * f
+    I1 = b0 + b1 + b2
+    a = 2.0 * (c1 + c2 * I1)
+    g = -2.0 * c2
+    t0 = a * b0 + g * (b0 * b0 + b3 * b3 + b5 * b5)
+    t1 = a * b1 + g * (b3 * b3 + b1 * b1 + b4 * b4)
+    t2 = a * b2 + g * (b5 * b5 + b4 * b4 + b2 * b2)
+    t3 = a * b3 + g * (b0 * b3 + b3 * b1 + b5 * b4)
+    t4 = a * b4 + g * (b3 * b5 + b1 * b4 + b4 * b2)
+    t5 = a * b5 + g * (b0 * b5 + b3 * b4 + b5 * b2)
+    if stiff:
+        sym_odot(b0, b1, b2, b3, b4, b5, 4.0 * c2, -4.0 * c2, D)
+    if code == 4:
+        c3, c4, c5, lm, c6 = mp[2], mp[3], mp[4], mp[5], mp[6]
+        n0 = np.sqrt(a0[0] * a0[0] + a0[1] * a0[1] + a0[2] * a0[2])
+        v0 = (F00 * a0[0] + F01 * a0[1] + F02 * a0[2]) / n0
+        v1 = (F10 * a0[0] + F11 * a0[1] + F12 * a0[2]) / n0
+        v2 = (F20 * a0[0] + F21 * a0[1] + F22 * a0[2]) / n0
+        lf = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+        v0, v1, v2 = v0 / lf, v1 / lf, v2 / lf
+        lt = lf * J ** (-1.0 / 3.0)
+        sn = 0.0
+        dsn = 0.0
+        if lt >= 1.0:
+            e = np.exp(c4 * (min(lt, lm) - 1.0))
+            if lt >= lm:
+                sn = c5 * lt + c6
+                dsn = c5
+            else:
+                sn = c3 * (e - 1.0)
+                dsn = c3 * c4 * e
+        av = (v0 * v0, v1 * v1, v2 * v2, v0 * v1, v1 * v2, v0 * v2)
+        t0 += sn * av[0]
+        t1 += sn * av[1]
+        t2 += sn * av[2]
+        t3 += sn * av[3]
+        t4 += sn * av[4]
+        t5 += sn * av[5]
+        if stiff:
+            cf = lt * dsn - 2.0 * sn
+            for I in range(6):
+                for K in range(6):
+                    D[I, K] += cf * av[I] * av[K]
+    tr3 = (t0 + t1 + t2) / 3.0
+    sig[0, 0] = (t0 - tr3) / J
+    sig[1, 1] = (t1 - tr3) / J
+    sig[2, 2] = (t2 - tr3) / J
+    sig[0, 1] = sig[1, 0] = t3 / J
+    sig[1, 2] = sig[2, 1] = t4 / J
+    sig[0, 2] = sig[2, 0] = t5 / J
+    if stiff:
+        dev_project(D, t0, t1, t2, t3, t4, t5, 1.0 / J)
+    return J
 
 
 @njit(**helper)
@@ -289,7 +372,7 @@ def add_pointwise_volumetric(mp, J, sig, D, stiff):
 
 
 @njit(**helper)
-def material_point(code, mp, F, a0, sig, D, stiff, pointwise_p, S3, cbar, v6):
+def material_point(code, mp, F, a0, sig, D, stiff, pointwise_p, S3, v6):
     """σ and c at one point. Coupled: totals. Uncoupled: the deviatoric σ̃, c̃, plus the
     pointwise volumetric terms when ``pointwise_p`` (standard domain). Scratch: S3 (5, 3, 3),
     cbar (6, 6), v6 (4, 6)."""
@@ -324,10 +407,7 @@ def material_point(code, mp, F, a0, sig, D, stiff, pointwise_p, S3, cbar, v6):
             for j in range(3):
                 sig[i, j] = ((lam * trE - mu) * b[i, j] + mu * b2[i, j]) / J
         if stiff:
-            for I in range(6):
-                for K in range(6):
-                    D[I, K] = 0.0
-            dyad_odot(b, lam, 2.0 * mu, D)
+            sym_odot(b[0, 0], b[1, 1], b[2, 2], b[0, 1], b[1, 2], b[0, 2], lam, 2.0 * mu, D)
             for I in range(6):
                 for K in range(6):
                     D[I, K] /= J
@@ -343,10 +423,8 @@ def material_point(code, mp, F, a0, sig, D, stiff, pointwise_p, S3, cbar, v6):
                 sig[i, j] = (2.0 * (c1 + c2 * I1) * b[i, j] - 2.0 * c2 * b2[i, j]
                              + (pJ if i == j else 0.0)) / J
         if stiff:
-            for I in range(6):
-                for K in range(6):
-                    D[I, K] = 0.0
-            dyad_odot(b, 4.0 * c2, -4.0 * c2, D)
+            sym_odot(b[0, 0], b[1, 1], b[2, 2], b[0, 1], b[1, 2], b[0, 2], 4.0 * c2, -4.0 * c2,
+                     D)
             for I in range(3):
                 for K in range(3):
                     D[I, K] += k
@@ -364,65 +442,6 @@ def material_point(code, mp, F, a0, sig, D, stiff, pointwise_p, S3, cbar, v6):
         if pointwise_p:
             add_pointwise_volumetric(mp, J, sig, D, stiff)
         return
-    # uncoupled: Mooney-Rivlin (3) and trans iso Mooney-Rivlin (4)
-    c1, c2 = mp[0], mp[1]
-    f = J ** (-2.0 / 3.0)
-    bt = S3[2]
-    for i in range(3):
-        for j in range(3):
-            bt[i, j] = b[i, j] * f
-    bt2 = S3[3]
-    mm(bt, bt, bt2)
-    I1 = bt[0, 0] + bt[1, 1] + bt[2, 2]
-    tau = S3[4]
-    for i in range(3):
-        for j in range(3):
-            tau[i, j] = 2.0 * (c1 + c2 * I1) * bt[i, j] - 2.0 * c2 * bt2[i, j]
-    for I in range(6):
-        for K in range(6):
-            cbar[I, K] = 0.0
-    if stiff and c2 != 0.0:
-        dyad_odot(bt, 4.0 * c2, -4.0 * c2, cbar)
-    if code == 4:
-        c3, c4, c5, lm, c6 = mp[2], mp[3], mp[4], mp[5], mp[6]
-        n0 = np.sqrt(a0[0] * a0[0] + a0[1] * a0[1] + a0[2] * a0[2])
-        av = v6[3]
-        for i in range(3):
-            av[i] = (F[i, 0] * a0[0] + F[i, 1] * a0[1] + F[i, 2] * a0[2]) / n0
-        lf = np.sqrt(av[0] * av[0] + av[1] * av[1] + av[2] * av[2])
-        for i in range(3):
-            av[i] /= lf
-        lt = lf * J ** (-1.0 / 3.0)
-        sn = 0.0
-        dsn = 0.0
-        if lt >= 1.0:
-            e = np.exp(c4 * (min(lt, lm) - 1.0))
-            if lt >= lm:
-                sn = c5 * lt + c6
-                dsn = c5
-            else:
-                sn = c3 * (e - 1.0)
-                dsn = c3 * c4 * e
-        for i in range(3):
-            for j in range(3):
-                tau[i, j] += sn * av[i] * av[j]
-        if stiff:
-            cf = lt * dsn - 2.0 * sn
-            for I in range(6):
-                aI = av[VI[I]] * av[VJ[I]]
-                for K in range(6):
-                    cbar[I, K] += cf * aI * av[VI[K]] * av[VJ[K]]
-    tr3 = (tau[0, 0] + tau[1, 1] + tau[2, 2]) / 3.0
-    for i in range(3):
-        for j in range(3):
-            sig[i, j] = (tau[i, j] - (tr3 if i == j else 0.0)) / J
-    if stiff:
-        dev_project(cbar, tau, D, v6)
-        for I in range(6):
-            for K in range(6):
-                D[I, K] /= J
-    if pointwise_p:
-        add_pointwise_volumetric(mp, J, sig, D, stiff)
 
 
 @njit(parallel=True, **opts)
@@ -446,7 +465,6 @@ def kernel(code, mp, dN, w, J0inv, detJ0, V, x, a0, lam, three_field, stiff,
         x2 = np.empty(6)
         kdil = 0.0
         S3 = np.empty((5, 3, 3))
-        cbar = np.empty((6, 6))
         v6 = np.empty((4, 6))
         gv = np.empty(nd)
         for e in range(ch * _CHUNK, min(ne, (ch + 1) * _CHUNK)):
@@ -486,8 +504,15 @@ def kernel(code, mp, dN, w, J0inv, detJ0, V, x, a0, lam, three_field, stiff,
                     for c in range(r - r % 3, nd):
                         Ke[e, r, c] = 0.0
             for q in range(nq):
-                material_point(code, mp, Fq[q], a0[e * pp, q * pp], sig, D, stiff,
-                               not three_field, S3, cbar, v6)
+                if code == 3 or code == 4:
+                    # inlined here: the call with its array arguments cost as much as the
+                    # material itself
+                    Jq = mooney_rivlin_point(code, mp, Fq[q], a0[e * pp, q * pp], sig, D, stiff)
+                    if not three_field:
+                        add_pointwise_volumetric(mp, Jq, sig, D, stiff)
+                else:
+                    material_point(code, mp, Fq[q], a0[e * pp, q * pp], sig, D, stiff,
+                                   not three_field, S3, v6)
                 if three_field:
                     for i in range(3):
                         sig[i, i] += pbar
