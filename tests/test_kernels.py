@@ -105,8 +105,7 @@ def test_unsupported_material_uses_reference():
 
 @pytest.mark.parametrize("mat", ["og", "mr"])
 def test_nan_input_gives_nan_not_an_exception(mat):
-    """A NaN position must come out as a flagged element (the kernels' fast-math is limited to
-    FMA contraction, which keeps NaN semantics)."""
+    """A NaN position must come out as a flagged element (no fast-math in the kernels)."""
     rng = np.random.default_rng(7)
     fast, _, X = _pair("hex8", MATS[mat], True, rng)
     x = X.copy()

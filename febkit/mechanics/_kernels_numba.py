@@ -3,10 +3,11 @@ installed; see that module)."""
 import numpy as np
 from numba import njit, prange
 
-#: fastmath: only "contract" (a*b + c as one fused multiply-add, rounded once: ~8 % less CPU
-#: time on the hex8 benchmark); no reassociation and no "no NaN" assumption — a NaN must
-#: still come out as NaN (the solver retries the step on it).
-opts = dict(cache=True, fastmath={"contract"}, error_model="numpy", nogil=True)
+#: no fast-math: a NaN must come out as NaN (the solver retries the step on it), and even FMA
+#: contraction alone (~8 % less CPU time on the hex8 benchmark) moves the round-off-sensitive
+#: mi31 away from FEBio (du 8.6e-7 -> 6.7e-6 of max |u|, 62 -> 60 steps; FEBio 61) — FEBio's
+#: generic x86-64 builds do not fuse either.
+opts = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
 helper = dict(**opts)
 #: the small helpers are inlined into their callers (numba IR inlining): 20 % less CPU time
 #: on the hex8 benchmark. Inlining material_point as a whole was no faster and made the first
