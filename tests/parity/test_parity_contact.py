@@ -40,10 +40,11 @@ KNOWN_OFF = {
     "co15": "7.9e-3 of max |u| (node-on-facet augmented Lagrangian, two-pass)",
     "co34": "5.3e-3 of max |u| (sliding-elastic two-pass, rigid interface)",
     "co36": "9e-2 of max |u| (node-on-facet augmented Lagrangian, two-pass, body force)",
-    "co37": "stresses 1.5e-3 off (facet-on-facet augmented Lagrangian)",
+    "co37": "path decided by round-off (facet-on-facet augmented Lagrangian): a 1e-10 change "
+            "of the penalty gives either FEBio's 345 iterations and du 2e-9, or 348 and ds "
+            "1.5e-3 (a near-miss displacement test at step 8)",
     "co38": "7e-3 of max |u|, 10 vs 14 steps (sliding-elastic augmented Lagrangian)",
     "co41": "stresses 1.2e-3 off (sliding-elastic self-contact)",
-    "kb10": "fails at t = 1.6 (facet-on-facet augmented Lagrangian path differs from step 1)",
     "kb11": "4.7e-3 of max |u| (initial contact force differs by 1e-4)",
 }
 

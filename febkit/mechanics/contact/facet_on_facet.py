@@ -3,7 +3,8 @@ with ``sliding-node-on-facet``.
 
 Contact points: the Gauss points of the primary facets (QUAD4G4 / TRI3G3), x_p = Σ N_a(ξ) x_a.
 Each is projected onto the secondary surface by closest-point projection (inside within
-``search_tol`` in natural coordinates); ν is the *secondary* normal at the projection,
+``search_tol`` in natural coordinates; which facet a point takes follows FEBio's rules, see
+:class:`SlidingFacetOnFacet`); ν is the *secondary* normal at the projection,
 g = −ν·(x_p − q) (> 0 = penetration), t_n = ⟨λ + ε g⟩, ε = penalty(t) · ε_facet (auto-penalty
 of the point's primary facet, or 1). Forces are integrated over the *reference* primary
 surface: f = t_n [N_a ν ; −M_b ν] |J₀| w (Puso & Laursen 2004 use the same segment-based
@@ -22,9 +23,11 @@ Friction: this class provides the hooks (``_friction`` after the normal kernel,
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ...febio.errors import UnsupportedFeature
 from .base import ContactInterface, Pass
+from . import geometry as G
 from .kernels import closest_point_kernel, gap_closest
 from .penalty import auto_penalty_facets, auto_penalty_nodes
 from .search import FacetCloud, closest_point_search
@@ -179,7 +182,39 @@ class ClosestPointInterface(ContactInterface):
         return conv
 
 
+def node_facet_lists(M) -> tuple[np.ndarray, np.ndarray]:
+    """Facets around every node of M (index into ``M.nodes``) in ascending facet order, as CSR
+    (ptr (nn + 1,), facets)."""
+    loc = M.node_local.copy()
+    loc[M.is_tri, 3] = -1                    # a triangle's slot 3 repeats its node 2
+    f = np.repeat(np.arange(M.nf), 4)
+    n = loc.ravel()
+    keep = n >= 0
+    n, f = n[keep], f[keep]
+    order = np.lexsort((f, n))
+    n, f = n[order], f[order]
+    ptr = np.searchsorted(n, np.arange(len(M.nodes) + 1))
+    return ptr, f
+
+
 class SlidingFacetOnFacet(ClosestPointInterface):
+    """sliding-facet-on-facet. The projection of a contact point follows FEBio's rules, read off
+    kb10 (quad4 Gauss points on a tri3 surface, where these choices decide; every printed norm
+    of FEBio's 72 iterations is reproduced to 7 digits and every step to 1e-12):
+
+    * a point that had a secondary facet keeps it as long as its projection onto that facet
+      stays inside it within ``search_tol`` (even if another facet is now closer);
+    * otherwise (and for a point without one) a new search, when segments are updated: the
+      secondary node closest to the point, then among the facets around that node those whose
+      projection lies inside within ``search_tol``, the one nearest to the point (ties — equal
+      distances to round-off, e.g. coplanar facets at zero gap — go to the lowest facet index);
+    * a gap that is zero to round-off counts as zero (kb10 starts with zero gap: FEBio's first
+      iterate has every point in the stiffness, t_n = 0 counting as touching);
+    * the multiplier belongs to the integration point and is kept when the point changes facet
+      (reset only when the point loses its facet), and a retried increment starts from the
+      facets of the last converged one (FEBio restores its whole state).
+    """
+
     TYPE = "sliding-facet-on-facet"
     nodal = False
     DEFAULTS = {
@@ -192,3 +227,95 @@ class SlidingFacetOnFacet(ClosestPointInterface):
     def _check_friction(self):
         # FEBio forces friction off for this interface (with a warning)
         pass
+
+    # ------------------------------------------------------------------ search
+    def _search(self, p: Pass, x, xp, idx):
+        """New search for the points ``idx``: facet (len(idx),) (−1: none), ρ, distance."""
+        M = p.M
+        n = len(idx)
+        facet = np.full(n, -1, dtype=np.int64)
+        rs = np.zeros((n, 2))
+        dist = np.full(n, np.inf)
+        if n == 0 or M.nf == 0:
+            return facet, rs, dist
+        if getattr(p, "_node_facets", None) is None:
+            p._node_facets = node_facet_lists(M)
+        ptr, cols = p._node_facets
+        xn = x[M.nodes]
+        dn, kn = cKDTree(xn).query(xp[idx])
+        xf_all = x[M.conn4]
+        R = self.search_radius
+        Rf = float(np.linalg.norm(xf_all - xf_all.mean(axis=1, keepdims=True), axis=-1).max())
+        max_dist = R if R > 0 else 4.0 * Rf
+        ok_pt = dn <= max_dist
+        cnt = np.where(ok_pt, ptr[kn + 1] - ptr[kn], 0)
+        pi = np.repeat(np.arange(n), cnt)
+        if len(pi) == 0:
+            return facet, rs, dist
+        off = np.arange(len(pi)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        fi = cols[np.repeat(ptr[kn], cnt) + off]
+        tri = M.is_tri[fi]
+        xf = xf_all[fi]
+        prs, conv = G.closest_point(xp[idx][pi], xf, tri)
+        N, _, _ = G.shape(prs, tri)
+        d = np.linalg.norm(xp[idx][pi] - G.surface_point(xf, N), axis=-1)
+        d = np.where(conv & G.inside(prs, tri, self.search_tol), d, np.inf)
+        dmin = np.full(n, np.inf)
+        np.minimum.at(dmin, pi, d)
+        # equal to round-off → the lowest facet index (pairs are in ascending facet order)
+        tie = 1e-12 * max(Rf, 1e-300)
+        best = np.isfinite(d) & (d <= dmin[pi] + tie)
+        k = np.nonzero(best)[0]
+        first = k[np.r_[True, pi[k][1:] != pi[k][:-1]]] if len(k) else k
+        facet[pi[first]] = fi[first]
+        rs[pi[first]] = prs[first]
+        dist[pi[first]] = d[first]
+        return facet, rs, dist
+
+    def _project(self, p: Pass, x, research: bool):
+        M = p.M
+        xp = p.points(x)
+        facet = np.full(p.m, -1, dtype=np.int64)
+        rs = np.zeros((p.m, 2))
+        dist = np.full(p.m, np.inf)
+        # points that had a facet: re-project onto it, keep it while inside
+        had = np.nonzero(p.facet >= 0)[0]
+        if len(had):
+            f = p.facet[had]
+            tri = M.is_tri[f]
+            xf = x[M.conn4[f]]
+            prs, conv = G.closest_point(xp[had], xf, tri)
+            ok = conv & G.inside(prs, tri, self.search_tol)
+            N, _, _ = G.shape(prs, tri)
+            d = np.linalg.norm(xp[had] - G.surface_point(xf, N), axis=-1)
+            facet[had[ok]], rs[had[ok]], dist[had[ok]] = f[ok], prs[ok], d[ok]
+        if research:
+            idx = np.nonzero(facet < 0)[0]
+            facet[idx], rs[idx], dist[idx] = self._search(p, x, xp, idx)
+        R = self.search_radius
+        if R > 0:
+            facet = np.where(dist <= R, facet, -1)
+        found = facet >= 0
+        gap = np.zeros(p.m)
+        if np.any(found):
+            f = facet[found]
+            xf = x[M.conn4[f]]
+            gap[found], _ = gap_closest(xp[found], xf, rs[found], M.is_tri[f])
+            # a gap that is zero to round-off is zero (FEBio: t_n = 0 is "touching")
+            h = np.linalg.norm(xf.max(axis=1) - xf.min(axis=1), axis=-1)
+            gap[found] = np.where(np.abs(gap[found]) <= 64 * np.finfo(float).eps * h, 0.0,
+                                  gap[found])
+        p.facet, p.rs, p.gap = facet, rs, gap
+        p.lam = np.where(found, p.lam, 0.0)
+
+    # ------------------------------------------------------------------ state
+    def begin_increment(self, x, t):
+        committed = getattr(self, "_facets_committed", None)
+        if committed is not None:
+            for p, (f, rs) in zip(self.passes, committed):
+                p.facet, p.rs = f.copy(), rs.copy()
+        super().begin_increment(x, t)
+
+    def accept(self, x):
+        super().accept(x)
+        self._facets_committed = [(p.facet.copy(), p.rs.copy()) for p in self.passes]
