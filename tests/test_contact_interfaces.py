@@ -67,14 +67,16 @@ def test_stiffness_matches_finite_differences(ctype, params, variant):
 
 @pytest.mark.parametrize("variant", ["quad", "tri", "two_pass"])
 def test_tied_elastic_area_term_is_entered_transposed(variant):
-    """FEBio's tied-elastic tangent = the exact one with its area-change part transposed
-    (co52/co53), so the two differ by an antisymmetric matrix."""
+    """The area-change part entered transposed (``area_term_transposed``; off by default:
+    FEBio's symmetric solve reads the lower triangle, which with the exact tangent gives
+    co52/co53's iterates) differs from the exact tangent by an antisymmetric matrix."""
     params = dict(CASES[[c for c, _ in CASES].index("tied-elastic")][1])
     if variant == "two_pass":
         params["two_pass"] = 1
     ci, X = build("tied-elastic", params, tri=variant == "tri")
     x = X + 0.01 * np.random.default_rng(0).standard_normal(X.shape)
     ci.update(x, 0)
+    ci.area_term_transposed = True
     _, K = assemble(ci, x)
     ci.area_term_transposed = False
     _, Kx = assemble(ci, x)

@@ -9,9 +9,12 @@ Usage by the nonlinear solver (one object per model / pattern lifetime)::
 
 ``K`` is a ``scipy.sparse`` CSR matrix with sorted column indices (what
 :class:`febkit.solver.assembly.SparsePattern` produces), either full or — for the symmetric
-types — just its upper triangle.  A new analysis is done only when the sparsity pattern differs
-from the last one (same ``indptr``/``indices`` objects are recognised at once, other arrays are
-compared), so passing ``pattern.csr(data)`` or ``pattern.upper(data)`` every time is cheap.
+types — just one triangle.  The symmetric types factor the symmetric matrix made of one
+triangle of a full ``K``, the upper one (:data:`SYMMETRIC_TRIANGLE`,
+:func:`symmetric_triangle`; all back ends alike).  A new analysis is done only when the
+sparsity pattern differs from the last one (same ``indptr``/``indices`` objects are recognised
+at once, other arrays are compared), so passing ``pattern.csr(data)`` or ``pattern.upper(data)``
+every time is cheap.
 
 Back ends
 ---------
@@ -20,7 +23,7 @@ Back ends
              (METIS ordering) once per pattern, 22 numeric factorisation per :meth:`factor`,
              33 solve per :meth:`solve`.  Symmetric problems use mtype −2 (real symmetric
              indefinite, Bunch–Kaufman pivoting with 1e-8 pivot perturbation; robust when a
-             tangent loses definiteness) and only the upper triangle; non-symmetric ones mtype 11.
+             tangent loses definiteness) and one triangle (above); non-symmetric ones mtype 11.
 ``scipy``    SuperLU (``scipy.sparse.linalg.splu``): minimum-degree ordering on AᵀA+A
              (``MMD_AT_PLUS_A``, good for FE matrices with a symmetric structure); for symmetric
              matrices symmetric mode with a small diagonal pivot threshold, which keeps the
@@ -157,8 +160,9 @@ def make_linear_solver(name: str = "auto", symmetric: bool = True, **options) ->
     ----------
     name : ``"auto"``, ``"pardiso"``, ``"scipy"`` (SuperLU) or ``"scipy-factorized"``
         (case-insensitive; ``"superlu"`` = ``"scipy"``, ``"mkl"`` = ``"pardiso"``).
-    symmetric : whether the matrices are symmetric (then only their upper triangle is used by
-        PARDISO, mtype −2); ``False`` → general unsymmetric (mtype 11 / full LU).
+    symmetric : whether the matrices are symmetric (then only one triangle of a full
+        matrix is used, :func:`symmetric_triangle`; PARDISO mtype −2); ``False`` → general
+        unsymmetric (mtype 11 / full LU).
     options : back-end options: PARDISO ``threads`` (None = one thread below
         ``PardisoSolver.SMALL_N`` equations and MKL's default above, else an int; the
         environment variable ``FEBKIT_THREADS`` is used when not given), ``mtype``,
@@ -194,6 +198,50 @@ def _check_square_csr(K):
         K = K.copy()
         K.sort_indices()
     return K
+
+
+#: the triangle of a full matrix that the symmetric solvers read (both back ends alike).
+#: FEBio's symmetric storage (``CompactSymmMatrix``) keeps the *lower* one; the mechanics
+#: system enters non-symmetric tangents transposed instead
+#: (:func:`febkit.solver.system.symmetric_storage`), which leaves every symmetric model's
+#: matrix bit for bit as it was
+SYMMETRIC_TRIANGLE = "upper"
+
+
+def symmetric_triangle(K, triangle=None):
+    """The symmetric matrix a symmetric solver factors for ``K``, in upper-triangle CSR
+    storage: ``(src, indptr, indices)``, with its values ``K.data[src]`` (``src`` None:
+    ``K.data`` itself). A full ``K`` gives its ``triangle`` (default
+    :data:`SYMMETRIC_TRIANGLE`; the lower one is transposed into upper storage); an input
+    holding only one triangle (and the diagonal) is that triangle, whatever ``triangle``."""
+    triangle = triangle or SYMMETRIC_TRIANGLE
+    if triangle not in ("lower", "upper"):
+        raise ValueError("triangle must be 'lower' or 'upper'")
+    n = K.shape[0]
+    rows = np.repeat(np.arange(n, dtype=np.int32 if n < 2**31 else np.int64),
+                     np.diff(K.indptr))
+    up = K.indices >= rows
+    if up.all():
+        return None, K.indptr, K.indices
+    if triangle == "upper" and not (K.indices <= rows).all():
+        src = np.flatnonzero(up)
+        ptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(rows[src], minlength=n), out=ptr[1:])
+        return src, ptr, K.indices[src]
+    # the lower triangle, transposed: its compressed columns are the upper triangle's rows
+    # (the row indices come out sorted); the data carried along are the positions in K.data
+    del up
+    src = np.flatnonzero(K.indices <= rows)
+    L = sp.csr_matrix((src, K.indices[src], np.concatenate(([0], np.cumsum(
+        np.bincount(rows[src], minlength=n))))), shape=(n, n)).tocsc()
+    return np.asarray(L.data, dtype=np.int64), L.indptr, L.indices
+
+
+def _symmetric_full(K):
+    """The full symmetric matrix that :func:`symmetric_triangle` describes (CSR)."""
+    src, ptr, ind = symmetric_triangle(K)
+    U = sp.csr_matrix((K.data if src is None else K.data[src], ind, ptr), shape=K.shape)
+    return (U + sp.triu(U, 1, format="csr").T).tocsr()
 
 
 class LinearSolver:
@@ -363,7 +411,8 @@ class PardisoSolver(LinearSolver):
             raise LinearSolverError(f"PARDISO {what} failed with error {err.value}: {msg}")
 
     def _values(self, K):
-        """Data array in PARDISO's layout (upper triangle for symmetric types)."""
+        """Data array in PARDISO's layout (for the symmetric types the upper-triangle storage
+        of :func:`symmetric_triangle`)."""
         if self._upper_idx is None:
             # a private copy: PARDISO reads it again in the solve phase (iterative
             # refinement), and callers re-assemble into their data arrays in place
@@ -386,19 +435,8 @@ class PardisoSolver(LinearSolver):
         n = K.shape[0]
         if n == 0:
             raise LinearSolverError("the matrix has no equations")
-        rows = None
         if self.mtype in (2, -2):
-            rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(K.indptr))
-            up = K.indices >= rows
-            if up.all():
-                self._upper_idx = None
-                ptr, ind = K.indptr, K.indices
-            else:
-                self._upper_idx = np.flatnonzero(up)
-                cnt = np.bincount(rows[self._upper_idx], minlength=n)
-                ptr = np.zeros(n + 1, dtype=np.int64)
-                np.cumsum(cnt, out=ptr[1:])
-                ind = K.indices[self._upper_idx]
+            self._upper_idx, ptr, ind = symmetric_triangle(K)
         else:
             self._upper_idx = None
             ptr, ind = K.indptr, K.indices
@@ -534,12 +572,7 @@ class ScipySolver(LinearSolver):
         if not np.all(np.isfinite(K.data)):
             raise LinearSolverError("the stiffness matrix has non-finite entries")
         t0 = time.perf_counter()
-        A = K.tocsc()
-        if self.symmetric:
-            # an upper-triangle-only input is completed to the full symmetric matrix
-            rows = np.repeat(np.arange(K.shape[0]), np.diff(K.indptr))
-            if np.all(K.indices >= rows):
-                A = (K + sp.triu(K, 1, format="csr").T).tocsc()
+        A = (_symmetric_full(K) if self.symmetric else K).tocsc()
         opts = dict(SymmetricMode=True) if self.symmetric else {}
         self._lu = None
         self._factored = False
@@ -588,11 +621,7 @@ class ScipyFactorizedSolver(ScipySolver):
         if not np.all(np.isfinite(K.data)):
             raise LinearSolverError("the stiffness matrix has non-finite entries")
         t0 = time.perf_counter()
-        A = K
-        if self.symmetric:
-            rows = np.repeat(np.arange(K.shape[0]), np.diff(K.indptr))
-            if np.all(K.indices >= rows):
-                A = K + sp.triu(K, 1, format="csr").T
+        A = _symmetric_full(K) if self.symmetric else K
         self._factored = False
         try:
             self._lu = factorized(A.tocsc())

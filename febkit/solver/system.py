@@ -21,6 +21,22 @@ from .nonlinear import StepFailed
 from .problem import Problem, StepBCs, _num
 
 
+def symmetric_storage(Ke: np.ndarray, symmetric_tangent: bool, symmetric_solver: bool):
+    """The element matrices to assemble for the linear solver.
+
+    FEBio's symmetric global matrix stores the *lower* triangle of the assembled element
+    matrices (``CompactSymmMatrix``: K[I, J] for I ≥ J); febkit's symmetric solvers read the
+    upper one (:data:`febkit.solver.linear.SYMMETRIC_TRIANGLE`). For a symmetric tangent the
+    two are the same; a tangent that is not (sliding-elastic, tied-elastic:
+    ``symmetric = False``) is therefore entered transposed, so that the solver sees FEBio's
+    matrix: co52/co53 then reproduce FEBio's iterates with the exact tied-elastic tangent, and
+    co07's first step takes FEBio's 5 iterations (10 otherwise). Only the factored matrix is
+    affected: the prescribed-displacement loads F_d use the element matrices as they are."""
+    if symmetric_solver and not symmetric_tangent:
+        return np.ascontiguousarray(np.swapaxes(Ke, -1, -2))
+    return Ke
+
+
 class MechanicsSystem:
     def __init__(self, problem: Problem, bcs: StepBCs, cache: dict, t: float,
                  symmetric: bool = True):
@@ -199,7 +215,7 @@ class MechanicsSystem:
         for b, r in zip(self.p.blocks, res):
             np.add.at(fint, b.lm.ravel(), r.fe.ravel())
         # contact: search/projection on FEBio's schedule, then forces as internal forces
-        kcontact = []
+        kcontact, ksym = [], []
         for c in self.contacts:
             if c.update(x, self.iteration):
                 self.cache["contact_maps"] = None
@@ -207,7 +223,8 @@ class MechanicsSystem:
                 m = lm >= 0
                 np.add.at(fint, lm[m], fe[m])
                 kcontact.append(Ke)
-        self.kcontact = kcontact
+                ksym.append(bool(c.symmetric))
+        self.kcontact, self.kcontact_sym = kcontact, ksym
         fsurf, kpress = self._surface_loads(x, stiffness)
         fext = self.fext_nodal + fsurf + (self._body_loads() if self.bcs.body else 0.0)
         self.results, self.kpress, self.fint, self.fext, self.x = res, kpress, fint, fext, x
@@ -245,25 +262,30 @@ class MechanicsSystem:
 
     def _stiffness_blocks(self):
         """((matrices, rows), generalised index) pairs aligned with the pattern's blocks (the
-        block's element matrices are ``matrices[rows]``, rows None = all)."""
-        out = []
+        block's element matrices are ``matrices[rows]``, rows None = all), and per block
+        whether its tangent is symmetric."""
+        out, sym = [], []
         nb = len(self.p.blocks)
         for m, r in zip(self.maps[:nb], self.results):
             out += list(zip(m.matrices(r.Ke, self.C), m.generalised_indices()))
         for m, Kf in zip(self.maps[nb:], self.kpress):
             out += list(zip(m.matrices(Kf, self.C), m.generalised_indices()))
-        for m, Kc in zip(self._contact_maps(), self.kcontact):
-            out += list(zip(m.matrices(Kc, self.C), m.generalised_indices()))
-        return out
+        sym += [True] * len(out)
+        for m, Kc, s in zip(self._contact_maps(), self.kcontact, self.kcontact_sym):
+            new = list(zip(m.matrices(Kc, self.C), m.generalised_indices()))
+            out += new
+            sym += [s] * len(new)
+        return out, sym
 
     def reform(self):
         """Factor K at the current trial state; return F_d = −K_fp·Δu_p (free equations)."""
         self._residual_at(self.u_trial, stiffness=True)
-        blocks = self._stiffness_blocks()
+        blocks, sym = self._stiffness_blocks()
         pattern = self._pattern()
         data = pattern.zeros()
-        for k, ((Kb, rows), _) in enumerate(blocks):
-            pattern.assemble_matrix(k, Kb, out=data, rows=rows)
+        solver_sym = self.cache["solver"].symmetric
+        for k, (((Kb, rows), _), s) in enumerate(zip(blocks, sym)):
+            pattern.assemble_matrix(k, symmetric_storage(Kb, s, solver_sym), out=data, rows=rows)
         K = pattern.csr(data)
         try:
             self.cache["solver"].factor(K)

@@ -16,10 +16,10 @@ FAST = {"co01", "co02", "co26", "co35", "co16", "co17", "co18", "co44", "co45", 
 #: Coulomb friction problems that still miss a tolerance (measured; see the docstrings of
 #: febkit.mechanics.contact.node_on_facet / sliding_elastic for what was matched)
 FRICTION_OFF = {
-    "co20": "stresses 3.9e-3 off (displacements 2.3e-4; node-on-facet augmented Lagrangian "
-            "two-pass friction, 53 vs 52 steps)",
-    "co21": "1.9e-2 of max |u| (node-on-facet augmented Lagrangian two-pass friction: the "
-            "auto time steps drift from FEBio's once the cylinder slides, 57 vs 54 steps)",
+    "co20": "stresses 3.8e-3 off (displacements 1.9e-4; node-on-facet augmented Lagrangian "
+            "two-pass friction, 53 vs 52 steps, 583 vs 569 iterations)",
+    "co21": "1.5e-2 of max |u| (node-on-facet augmented Lagrangian two-pass friction: the "
+            "auto time steps drift from FEBio's once the cylinder slides, 55 vs 54 steps)",
     "co44": "2.3e-2 of max |u| (sliding-elastic augmented Lagrangian friction: within 1.2e-6 "
             "and with FEBio's iteration counts up to step 38, where the first points slip; "
             "FEBio's next step starts as if their tangential multipliers were dropped, a rule "
@@ -34,12 +34,17 @@ FRICTION_OFF = {
 }
 #: known to miss a tolerance (session 1 measurements; see the contact issue's notes)
 KNOWN_OFF = {
-    "co04": "stresses 8e-3 (session 1 code) / 1e-2 off while displacements agree to 1e-15, "
-            "345 vs 334 iterations (cause not found yet)",
-    "co07": "stresses 1.6e-2 off, 218 vs 182 iterations (sliding-elastic two-pass, large sliding)",
-    "co15": "7.9e-3 of max |u| (node-on-facet augmented Lagrangian, two-pass)",
+    "co04": "stresses 1e-2 'off' while displacements agree to 1e-15, 336 vs 334 iterations: "
+            "the final state is unloaded and both stress fields are round-off (|s| < 1e-9 in a "
+            "material with c1 = 1e5, below what the 1e-12 * modulus floor of the comparison "
+            "allows for)",
+    "co07": "stresses 1.7e-2 off, 196 vs 182 iterations (sliding-elastic two-pass, large "
+            "sliding; the residual after the first, solid-only solve is already 14 % off)",
     "co34": "5.3e-3 of max |u| (sliding-elastic two-pass, rigid interface)",
-    "co36": "9e-2 of max |u| (node-on-facet augmented Lagrangian, two-pass, body force)",
+    "co36": "3.0e-3 of max |u|, stresses 6.5e-3 (node-on-facet augmented Lagrangian, two-pass, "
+            "body force): FEBio's iterations to 5 digits up to step 4, iteration 5 (the first "
+            "without segment updates, seg_up = 4), where FEBio's line search cuts and ours does "
+            "not",
     "co37": "path decided by round-off (facet-on-facet augmented Lagrangian): a 1e-10 change "
             "of the penalty gives either FEBio's 345 iterations and du 2e-9, or 348 and ds "
             "1.5e-3 (a near-miss displacement test at step 8)",

@@ -12,7 +12,10 @@ whose points lie on that surface) and psf = penalty_sf^naug (capped by max_penal
 
 The exact linearisation is not symmetric (``symmetric = False``); it includes the change of
 the current area and normal, of the gap along the moving ray, and of the secondary shape
-functions at the moving intersection.
+functions at the moving intersection. With a symmetric global matrix (co07) only its lower
+triangle reaches the solver, as in FEBio's symmetric storage
+(:func:`febkit.solver.system.symmetric_storage`): co07's first step then takes FEBio's 5
+iterations (10 with the upper triangle), 196 vs FEBio's 182 in all (218 before).
 
 Augmented Lagrangian: multipliers are always updated, λ ← ⟨λ + εg⟩; then lnorm =
 |normL1 − normL0| / normL1 with normL0, normL1 the *sums of squares* of the old and new

@@ -17,13 +17,13 @@ penalty · auto-penalty (if on); multipliers always updated with the sliding-ela
 (sums of squares). The traction T = λ + ε g is integrated over the *current* primary surface,
 f = [N_a T ; −M_b T] j w with j = |x,ξ × x,η| (as sliding-elastic): co52's first iterate after
 the tie engages (step 11) reproduces FEBio's residual and energy norms to 7 digits only that
-way (with the reference area they differ by 4e-3). The stiffness is ε j w S⊗S plus the
-area-change term, which is entered transposed, K[a, b] += (∂j/∂x_a) w ⊗ S_b T for the primary
-nodes a (the exact derivative puts it at K[b, a]): with the symmetric global matrix of co52/co53
-(whose upper triangle the linear solver uses) only this orientation reproduces FEBio's
-iterates — every iteration of all 21 steps to 7 digits, 114 iterations — while the exact one
-gives 102 iterations and a failed step, and leaving the term out 73. (No reference problem runs
-tied-elastic with a non-symmetric global matrix.)
+way (with the reference area they differ by 4e-3). The stiffness is ε j w S⊗S plus the exact
+area-change term K[b, a] += w S_b T ⊗ ∂j/∂x_a (not symmetric). With a symmetric global matrix
+the system enters it transposed (:func:`febkit.solver.system.symmetric_storage`: FEBio's
+symmetric storage keeps the lower triangle), which reproduces every iterate of co52/co53 — all
+21 steps to 7 digits, 114 iterations; read as the upper triangle the same tangent gives 102
+iterations and a failed step, and leaving the term out 73. ``area_term_transposed`` enters the
+term transposed in the element matrix itself (for tests).
 """
 from __future__ import annotations
 
@@ -167,7 +167,7 @@ class TiedElastic(_Tied):
     always_update = True
     symmetric = False
     #: the area-change part of the tangent as FEBio's (True) or the exact derivative (False)
-    area_term_transposed = True
+    area_term_transposed = False
     DEFAULTS = {
         "laugon": 0, "tolerance": 0.1, "gaptol": 0.0, "penalty": 1.0, "auto_penalty": 0,
         "update_penalty": 0, "two_pass": 0, "knmult": 1.0, "search_tol": 0.01,
