@@ -219,6 +219,9 @@ def ray_intersect(x: np.ndarray, nu: np.ndarray, xf: np.ndarray, is_tri: np.ndar
     Solves x − g ν − y(ρ) = 0 for (ρ, g) by Newton's method (Jacobian −[y,r, y,s, ν]).
     Returns ρ (m, 2), g (m,) and a converged flag (m,) (False when the line is parallel to the
     facet or Newton does not settle).
+
+    This is the reference of the compiled ray search (``_search_numba._ray_pair``: same start,
+    step limit, clipping, singularity and convergence tests); change both together.
     """
     x = np.asarray(x, dtype=float)
     m = len(x)

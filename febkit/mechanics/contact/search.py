@@ -12,15 +12,67 @@ exact (no facet that could be the answer is missed).
 
 Narrow phase: all point–candidate pairs are projected at once (:mod:`.geometry`) and the best
 pair per point is picked with one lexicographic sort.
+
+:func:`ray_search` (sliding-elastic, tied-elastic) has a compiled path
+(:mod:`._search_numba`: a uniform grid instead of the k-d tree, then pre-filter, Newton and the
+choice per point in one loop, in parallel over the points) used when numba is importable and
+``FEBKIT_KERNELS`` does not say ``numpy``; it finds the same facets as the numpy path with ρ
+and g equal to round-off (tests/test_contact_search_compiled.py) — except where the choice
+itself is decided by round-off: two facets with the same |g| to the last bits (coplanar
+neighbours, a point within the inside tolerance of their shared edge, where either is right),
+or an intersection exactly on the inside-tolerance boundary.
 """
 from __future__ import annotations
+
+import itertools
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from . import geometry as G
 
-__all__ = ["FacetCloud", "closest_point_search", "ray_search", "nearest_on_surface"]
+__all__ = ["FacetCloud", "closest_point_search", "ray_search", "nearest_on_surface",
+           "compiled_available"]
+
+_STATE = {"tried": False, "mod": None}
+
+
+def compiled_available() -> bool:
+    """True if the compiled ray search (numba) is used: numba importable and the kernels not
+    disabled with ``FEBKIT_KERNELS=numpy`` (as :func:`febkit.mechanics.kernels.available`)."""
+    from .. import kernels
+
+    if not kernels._wanted():
+        return False
+    if not _STATE["tried"]:
+        _STATE["tried"] = True
+        try:
+            from . import _search_numba as nb
+
+            kernels.set_threads()
+            _smoke(nb)
+            _STATE["mod"] = nb
+        except ImportError:
+            _STATE["mod"] = None
+        except Exception as exc:  # a numba that does not work here: say so, use numpy
+            import warnings
+
+            warnings.warn(f"febkit: compiled contact search unavailable ({type(exc).__name__}: "
+                          f"{str(exc).splitlines()[0][:200]}); using the numpy implementation",
+                          RuntimeWarning, stacklevel=2)
+            _STATE["mod"] = None
+    return _STATE["mod"] is not None
+
+
+def _smoke(nb):
+    xf = np.array([[[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.0]]])
+    cloud = FacetCloud(xf, np.zeros(1, dtype=bool))
+    p = np.array([[0.5, 0.5, 0.1]])
+    n = np.array([[0.0, 0.0, -1.0]])
+    for pairs in (None, (np.zeros(1, np.int64), np.zeros(1, np.int64))):
+        f, rs, g = _ray_search_compiled(nb, p, n, cloud, 0.01, 1.0, False, pairs)
+        if f[0] != 0 or abs(g[0] + 0.1) > 1e-12:
+            raise RuntimeError("compiled ray search gives a wrong answer")
 
 
 class FacetCloud:
@@ -37,10 +89,23 @@ class FacetCloud:
         d = np.linalg.norm(self.xf - self.centroids[:, None, :], axis=-1)
         self.radii = d.max(axis=1) if len(d) else np.zeros(0)     # per-facet bounding radius
         self.Rf = float(d.max()) if len(d) else 0.0
-        self.tree = cKDTree(self.centroids) if len(self.centroids) else None
-        if nodes_x is None:
-            nodes_x = self.xf.reshape(-1, 3)
-        self.node_tree = cKDTree(nodes_x) if len(nodes_x) else None
+        self._nodes_x = nodes_x
+        self._trees = {}
+
+    @property
+    def tree(self):
+        """k-d tree of the facet centroids (None without facets), built on first use."""
+        if "c" not in self._trees:
+            self._trees["c"] = cKDTree(self.centroids) if len(self.centroids) else None
+        return self._trees["c"]
+
+    @property
+    def node_tree(self):
+        """k-d tree of the nodes (``nodes_x``, else the facet vertices), built on first use."""
+        if "n" not in self._trees:
+            nx = self.xf.reshape(-1, 3) if self._nodes_x is None else self._nodes_x
+            self._trees["n"] = cKDTree(nx) if len(nx) else None
+        return self._trees["n"]
 
     def __len__(self):
         return len(self.xf)
@@ -58,10 +123,10 @@ class FacetCloud:
             z = np.zeros(0, dtype=np.int64)
             return z, z
         lists = self.tree.query_ball_point(points[idx], r[idx])
-        lens = np.fromiter((len(L) for L in lists), dtype=np.int64, count=len(lists))
+        lens = np.fromiter(map(len, lists), dtype=np.int64, count=len(lists))
         pi = np.repeat(idx, lens)
-        fi = (np.concatenate([np.asarray(L, dtype=np.int64) for L in lists])
-              if lens.sum() else np.zeros(0, dtype=np.int64))
+        fi = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64,
+                         count=int(lens.sum()))
         return pi, fi
 
 
@@ -140,8 +205,97 @@ def ray_search(points: np.ndarray, normals: np.ndarray, cloud: FacetCloud, tol: 
     projection). The line x − g ν is intersected with every candidate facet; an intersection
     counts if it is inside the facet within ``tol``, |g| ≤ ``radius`` (when radius > 0) and —
     with ``facing`` — the facet faces the point (ν·ν_facet < 0). The one with the smallest |g|
-    wins. Returns facet (m,) (−1: none), ρ (m, 2), g (m,).
+    wins (ties: the lowest facet index; with ``pairs``, the first pair). Returns facet (m,)
+    (−1: none), ρ (m, 2), g (m,).
+
+    Candidates: the facets whose centroid lies within ``radius`` + R_f of the point (radius
+    ≤ 0: within the nearest node's distance + R_f), or the given ``pairs`` = (point idx, facet
+    idx). Compiled (:mod:`._search_numba`) when :func:`compiled_available`, else numpy.
     """
+    points = np.asarray(points, dtype=float)
+    normals = np.asarray(normals, dtype=float)
+    if len(points) and len(cloud) and compiled_available():
+        return _ray_search_compiled(_STATE["mod"], points, normals, cloud, tol, radius, facing,
+                                    pairs)
+    return _ray_search_numpy(points, normals, cloud, tol, radius, facing, pairs)
+
+
+def _ray_radius(points, cloud, radius):
+    """The broad phase's ball radius about each point (scalar or (m,))."""
+    if radius and radius > 0:
+        return radius + cloud.Rf * (1 + 1e-9) + 1e-12
+    dn, _ = cloud.node_tree.query(points)
+    return dn + cloud.Rf * (1 + 1e-9) + 1e-12
+
+
+#: grid cells per facet at most (coarser cells when the ball radius is small)
+_GRID_CELLS_PER_FACET = 4
+
+
+def _grid(cloud, rad):
+    """Cell size and cells per axis of the broad-phase grid for ball radii ``rad`` (m,): cells
+    as wide as the median radius, coarsened until there are at most
+    ``_GRID_CELLS_PER_FACET`` cells per facet (+ 64)."""
+    c = cloud.centroids
+    ext = c.max(axis=0) - c.min(axis=0)
+    ok = rad[np.isfinite(rad) & (rad >= 0)]
+    h = float(np.median(ok)) if len(ok) else 1.0
+    big = float(ext.max())
+    if not np.isfinite(h) or h <= 0:
+        h = big if big > 0 else 1.0
+    h = max(h, big * 1e-6, 1e-300)
+    cap = _GRID_CELLS_PER_FACET * len(c) + 64
+    while True:
+        dims = (np.floor(ext / h) + 1).astype(np.int64)
+        if int(np.prod(dims)) <= cap:
+            return h, dims
+        h *= 1.5
+
+
+def _ray_search_compiled(nb, points, normals, cloud, tol, radius, facing, pairs):
+    """:func:`ray_search` with the compiled module ``nb`` (:mod:`._search_numba`)."""
+    m = len(points)
+    facet = np.empty(m, dtype=np.int64)
+    rs = np.empty((m, 2))
+    gap = np.empty(m)
+    c = np.ascontiguousarray
+    xf = c(cloud.xf, dtype=np.float64)
+    tri = c(cloud.is_tri, dtype=np.bool_)
+    cen = c(cloud.centroids, dtype=np.float64)
+    radii = c(cloud.radii, dtype=np.float64)
+    pts = c(points, dtype=np.float64)
+    nrm = c(normals, dtype=np.float64)
+    use_radius = bool(radius and radius > 0)
+    rad_g = float(radius) if use_radius else 0.0
+    thr_a = 1.0 + 2.0 * max(tol, 0.0)
+    thr_b = 1 + 1e-9
+    if pairs is None:
+        if not np.isfinite(pts).all():         # as the k-d tree of the numpy path
+            raise ValueError("ray_search: points must be finite, check for nan or inf values")
+        rad = np.ascontiguousarray(np.broadcast_to(
+            np.asarray(_ray_radius(points, cloud, radius), dtype=float), (m,)))
+        h, dims = _grid(cloud, rad)
+        lo, start, order = nb.build_grid(cen, h, dims)
+        nb.ray_search_grid(pts, nrm, xf, tri, cen, radii, rad, float(tol), thr_a, thr_b,
+                           use_radius, rad_g, bool(facing), lo, h, dims, start, order,
+                           facet, rs, gap)
+    else:
+        pi = c(pairs[0], dtype=np.int64)
+        fi = c(pairs[1], dtype=np.int64)
+        if pi.shape != fi.shape or pi.ndim != 1:
+            raise ValueError("ray_search: pairs must be two index arrays of one length")
+        if len(pi) and (pi.min() < -m or pi.max() >= m or fi.min() < -len(cloud)
+                        or fi.max() >= len(cloud)):
+            raise IndexError("ray_search: pair index out of range")
+        pi = np.where(pi < 0, pi + m, pi)
+        fi = np.where(fi < 0, fi + len(cloud), fi)
+        nb.ray_search_pairs(pts, nrm, xf, tri, cen, radii, pi, fi, float(tol), thr_a, thr_b,
+                            use_radius, rad_g, bool(facing), facet, rs, gap)
+    return facet, rs, gap
+
+
+def _ray_search_numpy(points, normals, cloud, tol=0.01, radius=1.0, facing=True, pairs=None):
+    """The numpy reference of :func:`ray_search` (k-d tree ball, vectorised narrow phase)."""
     points = np.asarray(points, dtype=float)
     normals = np.asarray(normals, dtype=float)
     m = len(points)
@@ -151,13 +305,7 @@ def ray_search(points: np.ndarray, normals: np.ndarray, cloud: FacetCloud, tol: 
     if m == 0 or len(cloud) == 0:
         return facet, rs, gap
     if pairs is None:
-        if radius and radius > 0:
-            rad = radius + cloud.Rf * (1 + 1e-9) + 1e-12
-        else:
-            rad = 3.0 * cloud.Rf + 1e-12
-            dn, _ = cloud.node_tree.query(points)
-            rad = dn + cloud.Rf * (1 + 1e-9) + 1e-12
-        pi, fi = cloud.ball(points, rad)
+        pi, fi = cloud.ball(points, _ray_radius(points, cloud, radius))
     else:
         pi, fi = pairs
     if len(pi) == 0:

@@ -1,0 +1,376 @@
+"""numba implementation of :func:`febkit.mechanics.contact.search.ray_search` (imported only
+when numba is installed; the numpy code in :mod:`.search` / :mod:`.geometry` is the reference
+and the fallback, see :func:`.search.compiled_available`).
+
+One pass per contact point, in parallel over the points: broad phase, exact pre-filter,
+ray–facet Newton and the choice of the best facet, with no (points × candidates) temporaries.
+
+* Broad phase: a uniform grid of cubic cells over the facet centroids (Ericson 2005,
+  *Real-Time Collision Detection*, §7.1), built per call by a counting sort. A point visits
+  the cells that overlap the bounding box of its ball and keeps the facets whose centroid lies
+  within the ball — the same candidate set as ``FacetCloud.ball`` (|c − x|² ≤ r²).
+* Pre-filter: the line x + sν passes within the facet's bounding radius (widened by the
+  inside tolerance) of its centroid, as in the numpy code.
+* Narrow phase: Newton's method on x − gν − y(ρ) = 0 for (ρ, g) with the Jacobian
+  −[y,r  y,s  ν] (the normal projection of sliding-elastic / tied-elastic; Laursen 2002,
+  *Computational Contact and Impact Mechanics*, §5.2 for the projection, Wriggers 2006,
+  *Computational Contact Mechanics*, §4.1 for Newton on the bilinear patch) — the same start
+  (facet centre), step limit (|Δρ| ≤ 2), clipping (|r|, |s| ≤ 10), singularity test
+  (|det| ≤ 1e-10 |y,r × y,s|), convergence test (|Δρ| ≤ 1e-12 (1 + |ρ|)) and 30 iterations as
+  :func:`.geometry.ray_intersect`. The 3×3 systems are solved by LU with partial pivoting
+  (as LAPACK's ``getrf``/``getrs`` behind ``numpy.linalg.solve``).
+* Selection: an intersection counts if Newton converged, ρ is inside the facet within
+  ``tol``, |g| ≤ ``radius`` (radius > 0) and — with ``facing`` — ν·ν_facet < 0; the smallest
+  |g| wins, ties going to the lowest facet index (the numpy code's stable sort over the
+  k-d tree's sorted candidate lists) or, for given pairs, to the first pair.
+"""
+import numpy as np
+from numba import njit, prange
+
+opts = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
+small = dict(inline="always", **opts)
+
+MAXITER = 30
+NEWTON_TOL = 1e-12
+
+
+@njit(**small)
+def _geom(xf, f, tri, r, s):
+    """y(ρ), y,r, y,s of facet f (9 scalars), with geometry.shape's operation order."""
+    if tri:
+        n0 = (1.0 - r) - s
+        n1 = r
+        n2 = s
+        n3 = 0.0
+        a0, a1, a2, a3 = -1.0, 1.0, 0.0, 0.0
+        b0, b1, b2, b3 = -1.0, 0.0, 1.0, 0.0
+    else:
+        fr0 = 1.0 - r
+        fr1 = 1.0 + r
+        fs0 = 1.0 - s
+        fs1 = 1.0 + s
+        n0 = 0.25 * fr0 * fs0
+        n1 = 0.25 * fr1 * fs0
+        n2 = 0.25 * fr1 * fs1
+        n3 = 0.25 * fr0 * fs1
+        a0 = 0.25 * (-fs0)
+        a1 = 0.25 * fs0
+        a2 = 0.25 * fs1
+        a3 = 0.25 * (-fs1)
+        b0 = 0.25 * (-fr0)
+        b1 = 0.25 * (-fr1)
+        b2 = 0.25 * fr1
+        b3 = 0.25 * fr0
+    X = xf[f]
+    y0 = n0 * X[0, 0] + n1 * X[1, 0] + n2 * X[2, 0] + n3 * X[3, 0]
+    y1 = n0 * X[0, 1] + n1 * X[1, 1] + n2 * X[2, 1] + n3 * X[3, 1]
+    y2 = n0 * X[0, 2] + n1 * X[1, 2] + n2 * X[2, 2] + n3 * X[3, 2]
+    t00 = a0 * X[0, 0] + a1 * X[1, 0] + a2 * X[2, 0] + a3 * X[3, 0]
+    t01 = a0 * X[0, 1] + a1 * X[1, 1] + a2 * X[2, 1] + a3 * X[3, 1]
+    t02 = a0 * X[0, 2] + a1 * X[1, 2] + a2 * X[2, 2] + a3 * X[3, 2]
+    t10 = b0 * X[0, 0] + b1 * X[1, 0] + b2 * X[2, 0] + b3 * X[3, 0]
+    t11 = b0 * X[0, 1] + b1 * X[1, 1] + b2 * X[2, 1] + b3 * X[3, 1]
+    t12 = b0 * X[0, 2] + b1 * X[1, 2] + b2 * X[2, 2] + b3 * X[3, 2]
+    return y0, y1, y2, t00, t01, t02, t10, t11, t12
+
+
+@njit(**small)
+def _clip10(v):
+    if v < -10.0:
+        return -10.0
+    if v > 10.0:
+        return 10.0
+    return v
+
+
+@njit(**small)
+def _lu_solve3(A, b):
+    """LU with partial pivoting of A (3×3, overwritten); returns det(A). When det != 0 the
+    solution of A z = b is left in b."""
+    sign = 1.0
+    for k in range(3):
+        p = k
+        amax = abs(A[k, k])
+        for i in range(k + 1, 3):
+            if abs(A[i, k]) > amax:
+                amax = abs(A[i, k])
+                p = i
+        if p != k:
+            for j in range(3):
+                t = A[k, j]
+                A[k, j] = A[p, j]
+                A[p, j] = t
+            t = b[k]
+            b[k] = b[p]
+            b[p] = t
+            sign = -sign
+        piv = A[k, k]
+        if piv != 0.0:
+            for i in range(k + 1, 3):
+                li = A[i, k] / piv
+                A[i, k] = li
+                for j in range(k + 1, 3):
+                    A[i, j] -= li * A[k, j]
+                b[i] -= li * b[k]
+    det = sign * A[0, 0] * A[1, 1] * A[2, 2]
+    if det != 0.0:
+        b[2] = b[2] / A[2, 2]
+        b[1] -= b[2] * A[1, 2]
+        b[0] -= b[2] * A[0, 2]
+        b[1] = b[1] / A[1, 1]
+        b[0] -= b[1] * A[0, 1]
+        b[0] = b[0] / A[0, 0]
+    return det
+
+
+@njit(**small)
+def _ray_pair(x0, x1, x2, v0, v1, v2, xf, f, tri, A, b):
+    """Newton for the intersection of x − gν with facet f (geometry.ray_intersect for one
+    pair). Returns (r, s, g, converged)."""
+    if tri:
+        r = 1.0 / 3.0
+        s = 1.0 / 3.0
+    else:
+        r = 0.0
+        s = 0.0
+    g = 0.0
+    for _ in range(MAXITER):
+        y0, y1, y2, t00, t01, t02, t10, t11, t12 = _geom(xf, f, tri, r, s)
+        b[0] = x0 - g * v0 - y0
+        b[1] = x1 - g * v1 - y1
+        b[2] = x2 - g * v2 - y2
+        A[0, 0] = t00
+        A[1, 0] = t01
+        A[2, 0] = t02
+        A[0, 1] = t10
+        A[1, 1] = t11
+        A[2, 1] = t12
+        A[0, 2] = v0
+        A[1, 2] = v1
+        A[2, 2] = v2
+        c0 = t01 * t12 - t02 * t11
+        c1 = t02 * t10 - t00 * t12
+        c2 = t00 * t11 - t01 * t10
+        nn = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+        det = _lu_solve3(A, b)
+        sing = abs(det) <= 1e-10 * nn
+        if sing:
+            return r, s, g, False
+        step = np.sqrt(b[0] * b[0] + b[1] * b[1])
+        lim = 1.0
+        if step > 2.0:
+            lim = 2.0 / step
+        nra = np.sqrt(r * r + s * s)
+        r = _clip10(r + lim * b[0])
+        s = _clip10(s + lim * b[1])
+        g = g + lim * b[2]
+        if step <= NEWTON_TOL * (1.0 + nra):
+            return r, s, g, True
+    return r, s, g, False
+
+
+@njit(**small)
+def _inside(r, s, tri, tol):
+    if tri:
+        return r >= -tol and s >= -tol and r + s <= 1 + tol
+    return r >= -1 - tol and r <= 1 + tol and s >= -1 - tol and s <= 1 + tol
+
+
+@njit(**small)
+def _evaluate(x0, x1, x2, v0, v1, v2, u0, u1, u2, xf, is_tri, centroids, radii, f, tol,
+              thr_a, thr_b, use_radius, radius, facing, A, b):
+    """Pre-filter, Newton and acceptance for point x (normal ν, unit normal u) and facet f.
+    Returns (accepted, |g|, r, s, g)."""
+    d0 = centroids[f, 0] - x0
+    d1 = centroids[f, 1] - x1
+    d2 = centroids[f, 2] - x2
+    e0 = d1 * u2 - d2 * u1
+    e1 = d2 * u0 - d0 * u2
+    e2 = d0 * u1 - d1 * u0
+    dline = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    if not (dline <= radii[f] * thr_a * thr_b + 1e-12):
+        return False, 0.0, 0.0, 0.0, 0.0
+    tri = is_tri[f]
+    r, s, g, conv = _ray_pair(x0, x1, x2, v0, v1, v2, xf, f, tri, A, b)
+    if not conv or not _inside(r, s, tri, tol):
+        return False, 0.0, r, s, g
+    ag = abs(g)
+    if use_radius and not (ag <= radius):
+        return False, 0.0, r, s, g
+    if facing:
+        _, _, _, t00, t01, t02, t10, t11, t12 = _geom(xf, f, tri, r, s)
+        c0 = t01 * t12 - t02 * t11
+        c1 = t02 * t10 - t00 * t12
+        c2 = t00 * t11 - t01 * t10
+        j = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+        if not (j > 0):
+            j = 1.0
+        if not ((c0 / j) * v0 + (c1 / j) * v1 + (c2 / j) * v2 < 0):
+            return False, 0.0, r, s, g
+    return True, ag, r, s, g
+
+
+@njit(**small)
+def _unit(v0, v1, v2):
+    n = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    return v0 / n, v1 / n, v2 / n
+
+
+@njit(cache=True, nogil=True)
+def build_grid(centroids, h, dims):
+    """Counting sort of the facets into the cells of a uniform grid (cell size h, ``dims``
+    cells per axis, origin at the centroids' minimum). Returns (lo (3,), start (ncell + 1,),
+    order (nf,)): the facets of cell c are order[start[c]:start[c + 1]], in index order."""
+    nf = centroids.shape[0]
+    lo = np.empty(3)
+    for d in range(3):
+        m = np.inf
+        for f in range(nf):
+            if centroids[f, d] < m:
+                m = centroids[f, d]
+        lo[d] = m
+    ncell = dims[0] * dims[1] * dims[2]
+    cell = np.empty(nf, dtype=np.int64)
+    count = np.zeros(ncell + 1, dtype=np.int64)
+    for f in range(nf):
+        c = 0
+        for d in range(2, -1, -1):
+            i = np.int64(0)
+            q = np.floor((centroids[f, d] - lo[d]) / h)
+            if q > 0:
+                i = np.int64(min(q, dims[d] - 1))
+            c = c * dims[d] + i
+        cell[f] = c
+        count[c + 1] += 1
+    for c in range(ncell):
+        count[c + 1] += count[c]
+    fill = count[:ncell].copy()
+    order = np.empty(nf, dtype=np.int64)
+    for f in range(nf):
+        order[fill[cell[f]]] = f
+        fill[cell[f]] += 1
+    return lo, count, order
+
+
+@njit(**small)
+def _cell_range(x, rad, lo, h, n):
+    """Cells [i0, i1] of one axis overlapping [x − rad, x + rad] (widened by round-off);
+    i0 > i1 when none."""
+    w = rad + 1e-10 * (rad + abs(x) + abs(lo))
+    a = np.floor((x - w - lo) / h)
+    bb = np.floor((x + w - lo) / h)
+    if bb < 0 or a > n - 1:
+        return 1, 0
+    i0 = 0 if a < 0 else np.int64(a)
+    i1 = n - 1 if bb > n - 1 else np.int64(bb)
+    return i0, i1
+
+
+@njit(parallel=True, **opts)
+def ray_search_grid(points, normals, xf, is_tri, centroids, radii, rad, tol, thr_a, thr_b,
+                    use_radius, radius, facing, lo, h, dims, start, order,
+                    facet_out, rs_out, g_out):
+    """ray_search over the grid's candidates: point i considers the facets whose centroid
+    lies within rad[i] (skipped if rad[i] is not finite or negative). Writes facet (−1: none),
+    ρ and g of the best intersection per point."""
+    m = points.shape[0]
+    for i in prange(m):
+        facet_out[i] = -1
+        rs_out[i, 0] = 0.0
+        rs_out[i, 1] = 0.0
+        g_out[i] = 0.0
+        ri = rad[i]
+        if not (np.isfinite(ri) and ri >= 0):
+            continue
+        x0, x1, x2 = points[i, 0], points[i, 1], points[i, 2]
+        if not (np.isfinite(x0) and np.isfinite(x1) and np.isfinite(x2)):
+            continue
+        v0, v1, v2 = normals[i, 0], normals[i, 1], normals[i, 2]
+        u0, u1, u2 = _unit(v0, v1, v2)
+        r2 = ri * ri
+        ix0, ix1 = _cell_range(x0, ri, lo[0], h, dims[0])
+        iy0, iy1 = _cell_range(x1, ri, lo[1], h, dims[1])
+        iz0, iz1 = _cell_range(x2, ri, lo[2], h, dims[2])
+        A = np.empty((3, 3))
+        b = np.empty(3)
+        best = -1
+        bscore = np.inf
+        br = 0.0
+        bs = 0.0
+        bg = 0.0
+        for iz in range(iz0, iz1 + 1):
+            for iy in range(iy0, iy1 + 1):
+                base = (iz * dims[1] + iy) * dims[0]
+                for ix in range(ix0, ix1 + 1):
+                    c = base + ix
+                    for k in range(start[c], start[c + 1]):
+                        f = order[k]
+                        d0 = x0 - centroids[f, 0]
+                        d1 = x1 - centroids[f, 1]
+                        d2 = x2 - centroids[f, 2]
+                        if not (d0 * d0 + d1 * d1 + d2 * d2 <= r2):
+                            continue
+                        ok, sc, r, s, g = _evaluate(x0, x1, x2, v0, v1, v2, u0, u1, u2, xf,
+                                                    is_tri, centroids, radii, f, tol, thr_a,
+                                                    thr_b, use_radius, radius, facing, A, b)
+                        if ok and (sc < bscore or (sc == bscore and f < best)):
+                            best = f
+                            bscore = sc
+                            br = r
+                            bs = s
+                            bg = g
+        if best >= 0:
+            facet_out[i] = best
+            rs_out[i, 0] = br
+            rs_out[i, 1] = bs
+            g_out[i] = bg
+
+
+@njit(**opts)
+def ray_search_pairs(points, normals, xf, is_tri, centroids, radii, pi, fi, tol, thr_a, thr_b,
+                     use_radius, radius, facing, facet_out, rs_out, g_out):
+    """ray_search over given (point, facet) pairs, in their order (ties: the first pair)."""
+    m = points.shape[0]
+    score = np.full(m, np.inf)
+    for i in range(m):
+        facet_out[i] = -1
+        rs_out[i, 0] = 0.0
+        rs_out[i, 1] = 0.0
+        g_out[i] = 0.0
+    A = np.empty((3, 3))
+    b = np.empty(3)
+    for k in range(pi.shape[0]):
+        i = pi[k]
+        f = fi[k]
+        x0, x1, x2 = points[i, 0], points[i, 1], points[i, 2]
+        v0, v1, v2 = normals[i, 0], normals[i, 1], normals[i, 2]
+        u0, u1, u2 = _unit(v0, v1, v2)
+        ok, sc, r, s, g = _evaluate(x0, x1, x2, v0, v1, v2, u0, u1, u2, xf, is_tri, centroids,
+                                    radii, f, tol, thr_a, thr_b, use_radius, radius, facing,
+                                    A, b)
+        if ok and sc < score[i]:
+            score[i] = sc
+            facet_out[i] = f
+            rs_out[i, 0] = r
+            rs_out[i, 1] = s
+            g_out[i] = g
+
+
+@njit(**opts)
+def ray_intersect(x, nu, xf, is_tri):
+    """Pairwise ray–facet Newton (the compiled :func:`.geometry.ray_intersect`, for tests):
+    x, nu (m, 3), xf (m, 4, 3), is_tri (m,) → ρ (m, 2), g (m,), converged (m,)."""
+    m = x.shape[0]
+    rs = np.empty((m, 2))
+    g = np.empty(m)
+    conv = np.empty(m, dtype=np.bool_)
+    A = np.empty((3, 3))
+    b = np.empty(3)
+    for k in range(m):
+        r, s, gk, ok = _ray_pair(x[k, 0], x[k, 1], x[k, 2], nu[k, 0], nu[k, 1], nu[k, 2], xf, k,
+                                 is_tri[k], A, b)
+        rs[k, 0] = r
+        rs[k, 1] = s
+        g[k] = gk
+        conv[k] = ok
+    return rs, g, conv
