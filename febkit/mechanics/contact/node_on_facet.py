@@ -8,6 +8,14 @@ t_n = ⟨λ + ε g⟩ with ε = penalty(t) · ε_node (auto-penalty: facet value
 facets around the node) and the nodal force f = t_n A_n [ν ; −M_b ν]. A node that does not
 project has g = 0 and λ = 0.
 
+Pairing (which facet a node projects on) is sticky, as FEBio's: a node keeps its facet while it
+projects inside it, is searched again only when it leaves it, stays on an interior convex edge
+it has slid into the blind zone of, and is released at the free boundary; ties between facets
+at round-off distance (a node sitting on a secondary node) go to the highest facet index
+(:meth:`SlidingNodeOnFacet._project`; with these rules co15 follows FEBio iteration by
+iteration throughout and co36 up to its step 4; without the tie rule co15 ends in the mirror
+image of FEBio's state).
+
 Augmented Lagrangian: as sliding-facet-on-facet, but the gap criterion is the change of the
 rms positive gap since the previous augmentation.
 
@@ -48,6 +56,8 @@ from .friction import (
     remap_previous,
     tangential_basis,
 )
+from .kernels import gap_closest
+from .search import FacetCloud, closest_point_search
 
 __all__ = ["SlidingNodeOnFacet"]
 
@@ -65,8 +75,162 @@ class SlidingNodeOnFacet(ClosestPointInterface):
         "search_radius": 0.0, "update_penalty": 0,
     }
 
+    #: a gap within this fraction of the secondary facet's size is round-off: the node touches
+    touch_tol = 1e-12
+
     def _check_friction(self):
         pass
+
+    # ------------------------------------------------------------------ search
+    def _project(self, p: Pass, x, research: bool):
+        """Projection of the primary nodes onto the secondary surface (FEBio's pairing, read off
+        its reference results: co15 follows it iteration by iteration, co36 up to step 4).
+
+        * A node paired with a facet keeps it as long as its projection onto that facet is
+          inside (within ``search_tol``).
+        * Otherwise, when segments are updated, all facets are searched (:meth:`_search`).
+        * A paired node that then projects inside no facet stays on its facet at the facet's
+          closest point when that point is an interior edge or vertex of the secondary surface
+          and no other facet is closer — the blind zone of a convex edge; the facet normal
+          there gives the gap, the multiplier is kept (co36: the two nodes on the sphere's
+          symmetry plane, step 1 to FEBio's printed digits). Otherwise it is released: its
+          closest point is on the free boundary (co04) or on another facet (co11).
+        * Unpaired nodes are searched only when segments are updated.
+        * A node lying on the secondary surface to round-off (|g| ≤ ``touch_tol`` · facet
+          size) has g = 0: it touches (co15: one node touches at t = 0, and FEBio counts it as
+          in contact in the first stiffness).
+        """
+        cloud = FacetCloud(x[p.M.conn4], p.M.is_tri, x[p.M.nodes])
+        xp = p.points(x)
+        R = self.search_radius
+        old = p.facet.copy()
+        idx = np.nonzero(old >= 0)[0]
+        facet, rs, dist = closest_point_search(xp, cloud, self.search_tol, pairs=(idx, old[idx]))
+        if research:
+            redo = np.nonzero(facet < 0)[0]
+            if len(redo):
+                max_dist = R if R > 0 else 4.0 * cloud.Rf
+                facet[redo], rs[redo], dist[redo] = self._search(xp[redo], cloud, max_dist)
+        stay = np.nonzero((facet < 0) & (old >= 0))[0]
+        if len(stay):
+            f = old[stay]
+            rsc, _, dc = G.closest_point_on_facet(xp[stay], cloud.xf[f], cloud.is_tri[f])
+            dn = self._distance_to_surface(xp[stay], cloud)
+            ok = (dc <= dn + self.touch_tol * cloud.radii[f]) & self._interior(p.M, f, rsc)
+            stay = stay[ok]
+            facet[stay], rs[stay], dist[stay] = f[ok], rsc[ok], dc[ok]
+        if R > 0:
+            facet = np.where(dist <= R, facet, -1)
+        found = facet >= 0
+        gap = np.zeros(p.m)
+        if np.any(found):
+            f = facet[found]
+            g, _ = gap_closest(xp[found], x[p.M.conn4[f]], rs[found], p.M.is_tri[f])
+            g[np.abs(g) <= self.touch_tol * cloud.radii[f]] = 0.0
+            gap[found] = g
+        p.facet, p.rs, p.gap = facet, rs, gap
+        p.lam = np.where(found, p.lam, 0.0)
+
+    def _interior(self, M, f, rs) -> np.ndarray:
+        """Whether the points ρ on the boundary of facets f lie on an interior edge (shared by
+        two facets of M) or an interior vertex (on no free edge) rather than on M's free
+        boundary."""
+        cache = self.__dict__.setdefault("_topology", {})
+        topo = cache.get(id(M))
+        if topo is None:
+            conn = M.conn_pad
+            rows = []
+            for k in range(4):
+                a, b = conn[:, k], conn[:, (k + 1) % 4]
+                if k == 2:                                     # tri edge 2-0 in slot 2
+                    b = np.where(M.is_tri, conn[:, 0], b)
+                rows.append(np.sort(np.column_stack([a, b]), axis=1))
+            E = np.stack(rows, axis=1)                         # (nf, 4, 2), tri slot 3: junk
+            valid = np.ones(E.shape[:2], dtype=bool)
+            valid[M.is_tri, 3] = False
+            keys, inv, cnt = np.unique(E[valid], axis=0, return_inverse=True,
+                                       return_counts=True)
+            shared = np.zeros(E.shape[:2], dtype=bool)
+            shared[valid] = cnt[inv.ravel()] >= 2
+            free_nodes = np.unique(keys[cnt == 1].ravel())
+            topo = cache[id(M)] = (shared, free_nodes)
+        shared, free_nodes = topo
+        tri = M.is_tri[f]
+        r, s = rs[:, 0], rs[:, 1]
+        e = 1e-10
+        on = np.where(tri[:, None],
+                      np.column_stack([s <= e, r + s >= 1 - e, r <= e, np.zeros_like(r, bool)]),
+                      np.column_stack([s <= -1 + e, r >= 1 - e, s >= 1 - e, r <= -1 + e]))
+        n_on = on.sum(1)
+        edge_ok = np.where(on, shared[f], True).all(1)
+        # a vertex: the node shared by the two edges it lies on (edge k runs from node k to
+        # node k + 1; on the first and the last edge: node 0)
+        last = np.where(tri, 2, 3)
+        first = np.argmax(on, axis=1)
+        k2 = np.where(on[:, 0] & on[np.arange(len(f)), last], 0, (first + 1) % 4)
+        vnode = M.conn4[f, k2]
+        vertex_ok = ~np.isin(vnode, free_nodes)
+        return np.where(n_on == 1, edge_ok, np.where(n_on >= 2, vertex_ok, True))
+
+    @staticmethod
+    def _distance_to_surface(xp, cloud: FacetCloud) -> np.ndarray:
+        """Distance of each point to the secondary surface itself (facets restricted to their
+        edges and vertices)."""
+        dn, _ = cloud.node_tree.query(xp)
+        pi, fi = cloud.ball(xp, dn + cloud.Rf * (1 + 1e-9) + 1e-12)
+        _, _, d = G.closest_point_on_facet(xp[pi], cloud.xf[fi], cloud.is_tri[fi])
+        dmin = np.full(len(xp), np.inf)
+        np.minimum.at(dmin, pi, d)
+        return dmin
+
+    def _search(self, xp, cloud: FacetCloud, max_dist: float):
+        """Closest inside projection of the points xp over all facets (as
+        :func:`.search.closest_point_search`); facets whose distances differ by round-off only
+        (≤ ``touch_tol`` · facet size, e.g. a node sitting on a secondary node or edge) are a
+        tie, won by the highest facet index (co15: FEBio's pairing of the two nodes where the
+        tubes touch at t = 0 is reproduced that way, and only that way, in both passes)."""
+        m = len(xp)
+        facet = np.full(m, -1, dtype=np.int64)
+        rs = np.zeros((m, 2))
+        dist = np.full(m, np.inf)
+        if m == 0 or len(cloud) == 0:
+            return facet, rs, dist
+        dn, _ = cloud.node_tree.query(xp)
+        r = dn + cloud.Rf * (1 + 1e-9) + 1e-12
+        if max_dist is not None and max_dist > 0:
+            r = np.where(dn <= max_dist, r, -1.0)
+        pi, fi = cloud.ball(xp, r)
+        if len(pi) == 0:
+            return facet, rs, dist
+        tri = cloud.is_tri[fi]
+        prs, conv = G.closest_point(xp[pi], cloud.xf[fi], tri)
+        d = np.linalg.norm(xp[pi] - G.surface_point(cloud.xf[fi], G.shape(prs, tri)[0]), axis=-1)
+        ok = conv & G.inside(prs, tri, self.search_tol)
+        if not np.any(ok):
+            return facet, rs, dist
+        pi, fi, prs, d = pi[ok], fi[ok], prs[ok], d[ok]
+        dmin = np.full(m, np.inf)
+        np.minimum.at(dmin, pi, d)
+        tie = d <= dmin[pi] + self.touch_tol * cloud.radii[fi]
+        pi, fi, prs, d = pi[tie], fi[tie], prs[tie], d[tie]
+        order = np.lexsort((-fi, pi))                 # per point, the highest facet first
+        first = np.ones(len(order), dtype=bool)
+        first[1:] = pi[order][1:] != pi[order][:-1]
+        sel = order[first]
+        facet[pi[sel]], rs[pi[sel]], dist[pi[sel]] = fi[sel], prs[sel], d[sel]
+        return facet, rs, dist
+
+    def begin_increment(self, x, t):
+        # a retried increment starts from the pairing of the last converged one
+        committed = getattr(self, "_pair_committed", None)
+        if committed is not None:
+            for p, (f, rs) in zip(self.passes, committed):
+                p.facet, p.rs = f.copy(), rs.copy()
+        super().begin_increment(x, t)
+
+    def accept(self, x):
+        self._pair_committed = [(p.facet.copy(), p.rs.copy()) for p in self.passes]
+        super().accept(x)
 
     def _init_friction(self):
         self.mu = self.num("fric_coeff")
