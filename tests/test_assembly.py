@@ -271,3 +271,29 @@ def test_with_blocks_keeps_the_structure_or_says_none():
     U = P.with_blocks(1).union([outside])
     assert U.nblocks == 2 and U.nnz == P.nnz + 2
     assert U.with_blocks(1, [outside]).indices is U.indices
+
+
+def test_with_blocks_compiled_lookup_equals_the_numpy_one(monkeypatch):
+    """The compiled per-row lookup of contact couplings gives the numpy path's maps (negative
+    equations → the dump slot) and the same None for a missing coupling."""
+    from febkit.mechanics import kernels
+    if not kernels.available():
+        pytest.skip("numba kernels not available")
+    conn, nn = hex_mesh(4, 3, 2)
+    rng = np.random.default_rng(11)
+    ID, n = equation_ids(nn, rng, p_fixed=0.2)
+    lm = ID[conn].reshape(len(conn), -1)
+    P = SparsePattern.from_elements([lm], n=n)
+    blocks = [lm[rng.integers(0, len(lm), 7)][:, rng.permutation(24)[:10]] for _ in range(3)]
+    present = P.csr(P.zeros() + 1.0).toarray() != 0
+    r, c = np.argwhere(~present)[0]                    # two equations not coupled
+    outside = np.array([[r, c]])
+    Q = P.with_blocks(1, blocks)
+    assert Q is not None and P.with_blocks(1, blocks + [outside]) is None
+    monkeypatch.setattr(kernels, "available", lambda: False)
+    R = P.with_blocks(1, blocks)
+    assert P.with_blocks(1, blocks + [outside]) is None
+    for k in range(1, 4):
+        assert (Q.scatter_map(k) == R.scatter_map(k)).all()
+        assert Q.scatter_map(k).dtype == R.scatter_map(k).dtype
+    assert (Q.scatter_map(1) == P.nnz).any()           # some equations were negative

@@ -660,3 +660,35 @@ def scatter_add(m, Ke, out):
         p = mf[t]
         if p < n:
             out[p] += kf[t]
+
+
+@njit(cache=True, nogil=True)
+def block_positions(indptr, indices, lm, dump, out):
+    """out[e, i, j] = position of the coupling (lm[e, i], lm[e, j]) in the CSR structure
+    (``indptr``, sorted ``indices``), ``dump`` where either equation is negative; a binary
+    search within the row. Returns False (out incomplete) as soon as a coupling is missing."""
+    ne, nd = lm.shape
+    for e in range(ne):
+        for i in range(nd):
+            r = lm[e, i]
+            if r < 0:
+                for j in range(nd):
+                    out[e, i, j] = dump
+                continue
+            lo0, hi0 = indptr[r], indptr[r + 1]
+            for j in range(nd):
+                c = lm[e, j]
+                if c < 0:
+                    out[e, i, j] = dump
+                    continue
+                lo, hi = lo0, hi0
+                while lo < hi:
+                    mid = (lo + hi) >> 1
+                    if indices[mid] < c:
+                        lo = mid + 1
+                    else:
+                        hi = mid
+                if lo >= hi0 or indices[lo] != c:
+                    return False
+                out[e, i, j] = lo
+    return True

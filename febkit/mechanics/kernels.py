@@ -164,6 +164,21 @@ def scatter_add(m, Ke, out, rows=None, colors=None) -> bool:
     return True
 
 
+def block_positions(indptr, indices, lm, dump, dtype):
+    """(ne, nd, nd) positions of the couplings of the element blocks ``lm`` (ne, nd) in a CSR
+    structure with sorted column indices (``dump`` for negative equations), False when one is
+    missing, None without the kernels (compiled: a binary search per row instead of a global
+    search over all stored entries — the contact pattern is looked up at every change of the
+    contact set)."""
+    if not available():
+        return None
+    lm = np.ascontiguousarray(lm, dtype=np.int64)
+    out = np.empty(lm.shape + (lm.shape[1],), dtype=dtype)
+    ok = _STATE["positions"](np.ascontiguousarray(indptr), np.ascontiguousarray(indices), lm,
+                             int(dump), out)
+    return out if ok else False
+
+
 def set_threads(n: int | None = None) -> None:
     """Set numba's thread count (FEBKIT_THREADS when n is None; nothing if unset)."""
     if n is None:
@@ -186,6 +201,7 @@ def _build():
     _STATE["scatter"] = nb.scatter_add
     _STATE["scatter_colored"] = nb.scatter_add_colored
     _STATE["colors"] = nb.chunk_colors
+    _STATE["positions"] = nb.block_positions
     return nb.kernel
 
 

@@ -361,15 +361,24 @@ class SparsePattern:
         so a linear solver keeps its symbolic factorisation), this pattern's first ``nkeep``
         blocks and ``blocks`` mapped into it — or None when a coupling of ``blocks`` is not
         in the structure (then use :meth:`union`)."""
+        from ..mechanics import kernels
+
         n = self.n
-        if self._keys is None:
-            self._keys = self.rows.astype(np.int64) * n + self.indices
         itype = self._maps[0].dtype if self._maps else np.dtype(np.intp)
         new_lms, maps = [], []
         for b in blocks:
             b = _as_lm(b)
             if b.size and b.max() >= n:
                 raise ValueError(f"lm holds equation {int(b.max())} >= n = {n}")
+            m = kernels.block_positions(self.indptr, self.indices, b, self.nnz, itype)
+            if m is False:
+                return None
+            if m is not None:
+                maps.append(m)
+                new_lms.append(b)
+                continue
+            if self._keys is None:
+                self._keys = self.rows.astype(np.int64) * n + self.indices
             ok = b >= 0
             okp = ok[:, :, None] & ok[:, None, :]
             k = np.where(okp, b[:, :, None] * n + b[:, None, :], 0)
