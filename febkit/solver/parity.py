@@ -26,7 +26,11 @@ MODULI = ("E", "c1", "c2", "c3", "c4", "c5", "c6", "k", "cp")
 
 
 def stress_floor(model) -> float:
-    """Stress magnitude below which a comparison is round-off: 1e-12 of the stiffest modulus."""
+    """Stress magnitude below which a stress field is zero to round-off: 1e-9 of the stiffest
+    modulus (a strain of 1e-9). The relative stress tolerance (1e-3) then still demands
+    agreement to 1e-12 of the modulus where the reference field is itself round-off (co04
+    ends unloaded: |s| ≤ 8e-10 against c1 = 1e5 in both codes, 1.4e-9 apart — which a floor of
+    1e-12 of the modulus counted as a 1e-2 miss)."""
     big = 0.0
     for m in model.materials.values():
         if m.type == "rigid body":
@@ -35,7 +39,7 @@ def stress_floor(model) -> float:
             v = m.get(k)
             if isinstance(v, float):
                 big = max(big, abs(v))
-    return max(STRESS_FLOOR, 1e-12 * big)
+    return max(STRESS_FLOOR, 1e-9 * big)
 
 
 @dataclass

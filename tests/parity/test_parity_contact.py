@@ -34,10 +34,6 @@ FRICTION_OFF = {
 }
 #: known to miss a tolerance (session 1 measurements; see the contact issue's notes)
 KNOWN_OFF = {
-    "co04": "stresses 1e-2 'off' while displacements agree to 1e-15, 336 vs 334 iterations: "
-            "the final state is unloaded and both stress fields are round-off (|s| < 1e-9 in a "
-            "material with c1 = 1e5, below what the 1e-12 * modulus floor of the comparison "
-            "allows for)",
     "co07": "stresses 1.7e-2 off, 196 vs 182 iterations (sliding-elastic two-pass, large "
             "sliding; the residual after the first, solid-only solve is already 14 % off)",
     "co34": "5.3e-3 of max |u| (sliding-elastic two-pass, rigid interface)",
