@@ -70,24 +70,30 @@ def _wanted() -> bool:
                                                                              "no", "false")
 
 
+def load_compiled(build, what: str):
+    """``build()`` (which imports a numba module, compiles or loads it and checks it), or None
+    when numba is not importable — or, with a warning naming ``what``, when it fails here."""
+    try:
+        return build()
+    except ImportError:
+        return None
+    except Exception as exc:  # a numba that does not work here: say so, use numpy
+        import warnings
+
+        warnings.warn(f"febkit: {what} unavailable ({type(exc).__name__}: "
+                      f"{str(exc).splitlines()[0][:200]}); using the numpy implementation",
+                      RuntimeWarning, stacklevel=3)
+        return None
+
+
 def available() -> bool:
     """True if the numba kernels can be used (numba importable, not disabled)."""
     if not _wanted():
         return False
     if not _STATE["tried"]:
         _STATE["tried"] = True
-        try:
-            _STATE["fn"] = _build()
-            _STATE["ok"] = True
-        except ImportError:
-            _STATE["ok"] = False
-        except Exception as exc:  # a numba that does not work here: say so, use numpy
-            import warnings
-
-            warnings.warn(f"febkit: numba kernels unavailable ({type(exc).__name__}: "
-                          f"{str(exc).splitlines()[0][:200]}); using the numpy implementation",
-                          RuntimeWarning, stacklevel=2)
-            _STATE["ok"] = False
+        _STATE["fn"] = load_compiled(_build, "numba kernels")
+        _STATE["ok"] = _STATE["fn"] is not None
     return _STATE["ok"]
 
 

@@ -46,22 +46,17 @@ def compiled_available() -> bool:
         return False
     if not _STATE["tried"]:
         _STATE["tried"] = True
-        try:
-            from . import _search_numba as nb
-
-            kernels.set_threads()
-            _smoke(nb)
-            _STATE["mod"] = nb
-        except ImportError:
-            _STATE["mod"] = None
-        except Exception as exc:  # a numba that does not work here: say so, use numpy
-            import warnings
-
-            warnings.warn(f"febkit: compiled contact search unavailable ({type(exc).__name__}: "
-                          f"{str(exc).splitlines()[0][:200]}); using the numpy implementation",
-                          RuntimeWarning, stacklevel=2)
-            _STATE["mod"] = None
+        _STATE["mod"] = kernels.load_compiled(_build, "compiled contact search")
     return _STATE["mod"] is not None
+
+
+def _build():
+    from .. import kernels
+    from . import _search_numba as nb
+
+    kernels.set_threads()
+    _smoke(nb)
+    return nb
 
 
 def _smoke(nb):
