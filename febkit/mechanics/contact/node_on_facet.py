@@ -9,12 +9,13 @@ facets around the node) and the nodal force f = t_n A_n [ν ; −M_b ν]. A node
 project has g = 0 and λ = 0.
 
 Pairing (which facet a node projects on) is sticky, as FEBio's: a node keeps its facet while it
-projects inside it, is searched again only when it leaves it, stays on an interior convex edge
-it has slid into the blind zone of, and is released at the free boundary; ties between facets
-at round-off distance (a node sitting on a secondary node) go to the highest facet index
-(:meth:`SlidingNodeOnFacet._project`; with these rules co15 follows FEBio iteration by
-iteration throughout and co36 up to its step 4; without the tie rule co15 ends in the mirror
-image of FEBio's state).
+projects inside it, is searched again only when it leaves it and segments are updated
+(iterations 0 … ``seg_up``), keeps its facet's extended patch when they are not, goes to the
+closest edge or vertex when it has slid into the blind zone between facets (preferring the
+facet it had at the start of the step), and is released at the free boundary; ties between
+facets at round-off distance (a node sitting on a secondary node) go to the highest facet index
+(:meth:`SlidingNodeOnFacet._project`; with these rules co15 and co36 follow FEBio iteration by
+iteration; without the tie rule co15 ends in the mirror image of FEBio's state).
 
 Augmented Lagrangian: as sliding-facet-on-facet, but the gap criterion is the change of the
 rms positive gap since the previous augmentation.
@@ -82,19 +83,39 @@ class SlidingNodeOnFacet(ClosestPointInterface):
         pass
 
     # ------------------------------------------------------------------ search
+    def update(self, x, iteration) -> bool:
+        """Segment updates in iterations 0 … ``seg_up`` of a step (FEBio: ``niter <= seg_up``,
+        so seg_up + 1 iterations; co36, seg_up = 4: its 5th iteration re-pairs the nodes in its
+        line search), not restarted by an augmentation."""
+        self._last_x = np.array(x, dtype=float, copy=True)
+        self._last_iter = int(iteration)
+        research = self.seg_up == 0 or iteration <= self.seg_up
+        changed = False
+        for p in self.passes:
+            self._project(p, self._last_x, research)
+            changed |= p.refresh_blocks()
+        return changed
+
     def _project(self, p: Pass, x, research: bool):
         """Projection of the primary nodes onto the secondary surface (FEBio's pairing, read off
-        its reference results: co15 follows it iteration by iteration, co36 up to step 4).
+        its reference results: co15 and co36 follow it iteration by iteration).
 
         * A node paired with a facet keeps it as long as its projection onto that facet is
           inside (within ``search_tol``).
-        * Otherwise, when segments are updated, all facets are searched (:meth:`_search`).
-        * A paired node that then projects inside no facet stays on its facet at the facet's
-          closest point when that point is an interior edge or vertex of the secondary surface
-          and no other facet is closer — the blind zone of a convex edge; the facet normal
-          there gives the gap, the multiplier is kept (co36: the two nodes on the sphere's
-          symmetry plane, step 1 to FEBio's printed digits). Otherwise it is released: its
-          closest point is on the free boundary (co04) or on another facet (co11).
+        * Without segment updates (``seg_up``) a paired node keeps its facet even when its
+          projection leaves it: natural coordinates, point and normal of the facet's extended
+          bilinear patch (co36, step 4 from its 6th iteration on); unpaired nodes stay unpaired.
+        * With segment updates, a node whose projection left its facet is searched over all
+          facets (:meth:`_search`).
+        * A paired node that then projects inside no facet lies in the blind zone of a convex
+          edge or vertex. It goes to the closest point of the secondary surface, on a facet
+          that holds that point: the one it had at the start of the step if that one does,
+          else its current one, else the highest index (co36: the nodes on the symmetry plane
+          in step 1; in step 4 a node that slid across an edge goes back to the step's facet,
+          in step 6 one near a vertex goes to the facet of the closest edge; FEBio's printed
+          line-search steps to 6 digits). The facet normal there gives the gap, the
+          multiplier is kept. If that point is on the free boundary the node is released
+          (co04).
         * Unpaired nodes are searched only when segments are updated.
         * A node lying on the secondary surface to round-off (|g| ≤ ``touch_tol`` · facet
           size) has g = 0: it touches (co15: one node touches at t = 0, and FEBio counts it as
@@ -106,19 +127,27 @@ class SlidingNodeOnFacet(ClosestPointInterface):
         old = p.facet.copy()
         idx = np.nonzero(old >= 0)[0]
         facet, rs, dist = closest_point_search(xp, cloud, self.search_tol, pairs=(idx, old[idx]))
-        if research:
+        lost = np.nonzero((facet < 0) & (old >= 0))[0]
+        if not research:
+            if len(lost):                       # kept on the extended patch of its facet
+                f = old[lost]
+                tri = cloud.is_tri[f]
+                prs, _ = G.closest_point(xp[lost], cloud.xf[f], tri)
+                y = G.surface_point(cloud.xf[f], G.shape(prs, tri)[0])
+                facet[lost], rs[lost] = f, prs
+                dist[lost] = np.linalg.norm(xp[lost] - y, axis=-1)
+        else:
             redo = np.nonzero(facet < 0)[0]
             if len(redo):
                 max_dist = R if R > 0 else 4.0 * cloud.Rf
                 facet[redo], rs[redo], dist[redo] = self._search(xp[redo], cloud, max_dist)
-        stay = np.nonzero((facet < 0) & (old >= 0))[0]
-        if len(stay):
-            f = old[stay]
-            rsc, _, dc = G.closest_point_on_facet(xp[stay], cloud.xf[f], cloud.is_tri[f])
-            dn = self._distance_to_surface(xp[stay], cloud)
-            ok = (dc <= dn + self.touch_tol * cloud.radii[f]) & self._interior(p.M, f, rsc)
-            stay = stay[ok]
-            facet[stay], rs[stay], dist[stay] = f[ok], rsc[ok], dc[ok]
+            stay = np.nonzero((facet < 0) & (old >= 0))[0]
+            if len(stay):
+                f = self._blind_zone_facet(p, cloud, xp[stay], old[stay], stay)
+                rsc, _, dc = G.closest_point_on_facet(xp[stay], cloud.xf[f], cloud.is_tri[f])
+                ok = self._interior(p.M, f, rsc)
+                stay = stay[ok]
+                facet[stay], rs[stay], dist[stay] = f[ok], rsc[ok], dc[ok]
         if R > 0:
             facet = np.where(dist <= R, facet, -1)
         found = facet >= 0
@@ -130,6 +159,27 @@ class SlidingNodeOnFacet(ClosestPointInterface):
             gap[found] = g
         p.facet, p.rs, p.gap = facet, rs, gap
         p.lam = np.where(found, p.lam, 0.0)
+
+    def _blind_zone_facet(self, p: Pass, cloud: FacetCloud, xp, old, which) -> np.ndarray:
+        """For points xp that project inside no facet: a facet holding the closest point of the
+        surface (to round-off) — the point's facet at the start of the step if it is one of
+        them, else its current facet ``old``, else the highest index."""
+        dn = self._distance_to_surface(xp, cloud)
+        pi, fi = cloud.ball(xp, dn + cloud.Rf * (1 + 1e-9) + 1e-12)
+        _, _, d = G.closest_point_on_facet(xp[pi], cloud.xf[fi], cloud.is_tri[fi])
+        near = d <= dn[pi] + self.touch_tol * cloud.radii[fi]
+        pi, fi = pi[near], fi[near]
+        committed = getattr(self, "_pair_committed", None)
+        start = (committed[self.passes.index(p)][0][which] if committed is not None
+                 else np.full(len(xp), -1, dtype=np.int64))
+        score = 2 * (fi == start[pi]) + (fi == old[pi])
+        order = np.lexsort((-fi, -score, pi))          # per point: best score, highest index
+        first = np.ones(len(order), dtype=bool)
+        first[1:] = pi[order][1:] != pi[order][:-1]
+        sel = order[first]
+        out = old.copy()
+        out[pi[sel]] = fi[sel]
+        return out
 
     def _interior(self, M, f, rs) -> np.ndarray:
         """Whether the points ρ on the boundary of facets f lie on an interior edge (shared by
