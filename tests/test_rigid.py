@@ -146,3 +146,58 @@ def test_rb_must_be_rigid_material():
     text = MODEL.format(a1=1, b1=1, b2=0, b3=0).replace("<rb>A</rb><dof>Ru</dof>", "<rb>block</rb><dof>Ru</dof>")
     with pytest.raises(FebError, match=r"rb 'block' is material 'block' of type 'neo-Hookean'"):
         load(text)
+
+
+BODY_LOAD = """<?xml version="1.0" encoding="ISO-8859-1"?>
+<febio_spec version="4.0">
+	<Module type="solid"/>
+	<Material>
+		<material id="1" name="block" type="neo-Hookean"><density>1</density><E>1</E><v>0.3</v></material>
+		<material id="2" name="R" type="rigid body"><density>2</density><center_of_mass>{com}</center_of_mass></material>
+	</Material>
+	<Mesh>
+		<Nodes name="all">
+			<node id="1">0,0,0</node><node id="2">1,0,0</node><node id="3">1,1,0</node><node id="4">0,1,0</node>
+			<node id="5">0,0,1</node><node id="6">1,0,1</node><node id="7">1,1,1</node><node id="8">0,1,1</node>
+			<node id="9">3,0,0</node><node id="10">4,0,0</node><node id="11">4,1,0</node><node id="12">3,1,0</node>
+			<node id="13">3,0,1</node><node id="14">4,0,1</node><node id="15">4,1,1</node><node id="16">3,1,1</node>
+		</Nodes>
+		<Elements type="hex8" name="block"><elem id="1">1,2,3,4,5,6,7,8</elem></Elements>
+		<Elements type="hex8" name="rigid"><elem id="2">9,10,11,12,13,14,15,16</elem></Elements>
+		<NodeSet name="bottom">1,2,3,4</NodeSet>
+	</Mesh>
+	<MeshDomains>
+		<SolidDomain name="block" mat="block"/>
+		<SolidDomain name="rigid" mat="R"/>
+	</MeshDomains>
+	<Boundary>
+		<bc name="fix" node_set="bottom" type="zero displacement"><x_dof>1</x_dof><y_dof>1</y_dof><z_dof>1</z_dof></bc>
+	</Boundary>
+	<Rigid>
+		<rigid_bc name="fixR" type="rigid_fixed"><rb>R</rb><Rx_dof>1</Rx_dof><Ry_dof>1</Ry_dof><Rz_dof>1</Rz_dof><Ru_dof>1</Ru_dof><Rv_dof>1</Rv_dof><Rw_dof>1</Rw_dof></rigid_bc>
+	</Rigid>
+	<Loads>
+		<body_load type="const"><x>0</x><y>0</y><z lc="1">0.1</z></body_load>
+	</Loads>
+	<LoadData>
+		<load_controller id="1" type="loadcurve"><points><pt>0,0</pt><pt>1,1</pt></points></load_controller>
+	</LoadData>
+	<Step>
+		<step id="1"><Control><time_steps>2</time_steps><step_size>0.5</step_size></Control></step>
+	</Step>
+</febio_spec>
+"""
+
+
+@pytest.mark.parametrize("com", ["3.5,0.5,0.5", "3,0,0"])
+def test_body_load_acts_on_rigid_elements_and_shows_in_the_reaction(com):
+    """A body load also loads a rigid body's own elements (FEBio: co36's fixed rigid shell
+    reports its weight): the fixed body's reaction is ρ V b, with the moment of that load about
+    the centre of mass (the element's centroid is at (3.5, 0.5, 0.5))."""
+    model = FebDocument.from_bytes(BODY_LOAD.format(com=com).encode(), "bl.feb").to_model()
+    res = febkit.solve(model)
+    assert res.termination == "normal", res.error
+    rb = res.final.rigid[0]
+    np.testing.assert_allclose(rb["F"], [0.0, 0.0, 2.0 * 0.1], atol=1e-12)
+    a = np.array([3.5, 0.5, 0.5]) - np.array([float(v) for v in com.split(",")])
+    np.testing.assert_allclose(rb["M"], np.cross(a, [0.0, 0.0, 0.2]), atol=1e-12)

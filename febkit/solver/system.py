@@ -154,13 +154,18 @@ class MechanicsSystem:
         return f, kblocks
 
     def _body_loads(self):
+        """Nodal forces of the body loads on every element, rigid ones included (FEBio loads a
+        rigid body's own elements too: co36's fixed rigid shell reports its weight in its
+        reaction). Also kept as ``self.fbody`` for the rigid reactions."""
         f = np.zeros(3 * self.nn)
         for c in self.bcs.body:
             b = np.array([self.p.curves.value(c.params.get(k), self.t) for k in ("x", "y", "z")])
-            for blk in self.p.blocks:
+            for blk in list(self.p.blocks) + list(self.p.rigid_blocks):
                 rho = _num(self.p.model.materials[blk.material_name].params.get("density"), 1.0)
                 fe = body_force(blk.etype, self.p.X[blk.conn], rho, b)
-                np.add.at(f, blk.lm.ravel(), fe.ravel())
+                lm = (3 * blk.conn[:, :, None] + np.arange(3)).reshape(len(blk.conn), -1)
+                np.add.at(f, lm.ravel(), fe.ravel())
+        self.fbody = f
         return f
 
     def _rigid_loads(self, Rg):
@@ -348,7 +353,10 @@ class MechanicsSystem:
         reac = np.zeros((self.nb, 6))
         rn = self.dm.rigid_nodes
         if len(rn):
-            f = self.fint.reshape(-1, 3)[rn]
+            # element and contact forces at the body's nodes, and the body loads on its own
+            # elements (external: they count with the opposite sign)
+            fb = self.fbody if self.bcs.body else 0.0
+            f = (self.fint - fb).reshape(-1, 3)[rn]
             bi = self.dm.node_body[rn]
             a = self.x[rn] - np.array([b.r for b in self.p.bodies])[bi]
             np.add.at(reac[:, :3], bi, f)

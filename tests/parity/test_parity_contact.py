@@ -37,9 +37,9 @@ KNOWN_OFF = {
     "co07": "stresses 1.7e-2 off, 196 vs 182 iterations (sliding-elastic two-pass, large "
             "sliding; the residual after the first, solid-only solve is already 14 % off)",
     "co34": "5.3e-3 of max |u| (sliding-elastic two-pass, rigid interface)",
-    "co36": "rigid reaction 0.89 off: FEBio's includes the body force on the rigid body's own "
-            "elements (Fz 0.2147 vs 0.0239); displacements 2.8e-7, stresses 6.4e-7, 145 (145) "
-            "iterations",
+    "co36": "rigid reaction 2.6e-3 of max |F|: Fz and Mx equal FEBio's to 7 digits, but Fx and "
+            "My (both ≈ 0 by symmetry) differ by 5e-4 (FEBio 4.5e-5 / -5.7e-5); displacements "
+            "2.8e-7, stresses 6.4e-7, 145 (145) iterations",
     "co37": "path decided by round-off (facet-on-facet augmented Lagrangian): a 1e-10 change "
             "of the penalty gives either FEBio's 345 iterations and du 2e-9, or 348 and ds "
             "1.5e-3 (a near-miss displacement test at step 8)",
