@@ -181,6 +181,21 @@ class ClosestPointInterface(ContactInterface):
         self.last_augment = {"lnorm": lnorm, "gnorm": gnorm, "normL0": L0, "normL1": L1}
         return conv
 
+    # ------------------------------------------------------------------ state
+    #: per pass (facet, ρ) of the last converged increment (sticky pairing: FEBio restores it
+    #: when an increment is retried, and node-on-facet's blind-zone rule reads it)
+    _pair_committed = None
+
+    def begin_increment(self, x, t):
+        if self._pair_committed is not None:
+            for p, (f, rs) in zip(self.passes, self._pair_committed):
+                p.facet, p.rs = f.copy(), rs.copy()
+        super().begin_increment(x, t)
+
+    def accept(self, x):
+        self._pair_committed = [(p.facet.copy(), p.rs.copy()) for p in self.passes]
+        super().accept(x)
+
 
 def node_facet_lists(M) -> tuple[np.ndarray, np.ndarray]:
     """Facets around every node of M (index into ``M.nodes``) in ascending facet order, as CSR
@@ -308,14 +323,3 @@ class SlidingFacetOnFacet(ClosestPointInterface):
         p.facet, p.rs, p.gap = facet, rs, gap
         p.lam = np.where(found, p.lam, 0.0)
 
-    # ------------------------------------------------------------------ state
-    def begin_increment(self, x, t):
-        committed = getattr(self, "_facets_committed", None)
-        if committed is not None:
-            for p, (f, rs) in zip(self.passes, committed):
-                p.facet, p.rs = f.copy(), rs.copy()
-        super().begin_increment(x, t)
-
-    def accept(self, x):
-        super().accept(x)
-        self._facets_committed = [(p.facet.copy(), p.rs.copy()) for p in self.passes]

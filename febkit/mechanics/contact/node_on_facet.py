@@ -169,7 +169,7 @@ class SlidingNodeOnFacet(ClosestPointInterface):
         _, _, d = G.closest_point_on_facet(xp[pi], cloud.xf[fi], cloud.is_tri[fi])
         near = d <= dn[pi] + self.touch_tol * cloud.radii[fi]
         pi, fi = pi[near], fi[near]
-        committed = getattr(self, "_pair_committed", None)
+        committed = self._pair_committed
         start = (committed[self.passes.index(p)][0][which] if committed is not None
                  else np.full(len(xp), -1, dtype=np.int64))
         score = 2 * (fi == start[pi]) + (fi == old[pi])
@@ -269,18 +269,6 @@ class SlidingNodeOnFacet(ClosestPointInterface):
         sel = order[first]
         facet[pi[sel]], rs[pi[sel]], dist[pi[sel]] = fi[sel], prs[sel], d[sel]
         return facet, rs, dist
-
-    def begin_increment(self, x, t):
-        # a retried increment starts from the pairing of the last converged one
-        committed = getattr(self, "_pair_committed", None)
-        if committed is not None:
-            for p, (f, rs) in zip(self.passes, committed):
-                p.facet, p.rs = f.copy(), rs.copy()
-        super().begin_increment(x, t)
-
-    def accept(self, x):
-        self._pair_committed = [(p.facet.copy(), p.rs.copy()) for p in self.passes]
-        super().accept(x)
 
     def _init_friction(self):
         self.mu = self.num("fric_coeff")
