@@ -81,13 +81,24 @@ class ClosestPointInterface(ContactInterface):
             idx = np.nonzero(p.facet >= 0)[0]
             facet, rs, dist = closest_point_search(xp, cloud, self.search_tol,
                                                    pairs=(idx, p.facet[idx]))
+        self._store_projection(p, x, xp, facet, rs, dist)
+
+    def _store_projection(self, p: Pass, x, xp, facet, rs, dist, touch=None):
+        """Keep the projections within ``search_radius`` (> 0), compute their gaps and store
+        facet, ρ, gap in ``p`` (the multiplier of a point without a facet is dropped).
+        ``touch`` (per-facet lengths, for the found points' facets): a gap within it is zero
+        to round-off — the point touches (FEBio counts t_n = 0 as in contact)."""
+        R = self.search_radius
         if R > 0:
             facet = np.where(dist <= R, facet, -1)
         found = facet >= 0
         gap = np.zeros(p.m)
         if np.any(found):
             f = facet[found]
-            gap[found], _ = gap_closest(xp[found], x[p.M.conn4[f]], rs[found], p.M.is_tri[f])
+            g, _ = gap_closest(xp[found], x[p.M.conn4[f]], rs[found], p.M.is_tri[f])
+            if touch is not None:
+                g[np.abs(g) <= touch(f)] = 0.0
+            gap[found] = g
         p.facet, p.rs, p.gap = facet, rs, gap
         p.lam = np.where(found, p.lam, 0.0)
 
@@ -307,19 +318,10 @@ class SlidingFacetOnFacet(ClosestPointInterface):
         if research:
             idx = np.nonzero(facet < 0)[0]
             facet[idx], rs[idx], dist[idx] = self._search(p, x, xp, idx)
-        R = self.search_radius
-        if R > 0:
-            facet = np.where(dist <= R, facet, -1)
-        found = facet >= 0
-        gap = np.zeros(p.m)
-        if np.any(found):
-            f = facet[found]
+
+        def touch(f):           # 64 ulp of the facet's bounding-box diagonal
             xf = x[M.conn4[f]]
-            gap[found], _ = gap_closest(xp[found], xf, rs[found], M.is_tri[f])
-            # a gap that is zero to round-off is zero (FEBio: t_n = 0 is "touching")
-            h = np.linalg.norm(xf.max(axis=1) - xf.min(axis=1), axis=-1)
-            gap[found] = np.where(np.abs(gap[found]) <= 64 * np.finfo(float).eps * h, 0.0,
-                                  gap[found])
-        p.facet, p.rs, p.gap = facet, rs, gap
-        p.lam = np.where(found, p.lam, 0.0)
+            return 64 * np.finfo(float).eps * np.linalg.norm(xf.max(axis=1) - xf.min(axis=1),
+                                                             axis=-1)
+        self._store_projection(p, x, xp, facet, rs, dist, touch)
 

@@ -57,7 +57,6 @@ from .friction import (
     remap_previous,
     tangential_basis,
 )
-from .kernels import gap_closest
 from .search import FacetCloud, closest_point_search
 
 __all__ = ["SlidingNodeOnFacet"]
@@ -148,17 +147,8 @@ class SlidingNodeOnFacet(ClosestPointInterface):
                 ok = self._interior(p.M, f, rsc)
                 stay = stay[ok]
                 facet[stay], rs[stay], dist[stay] = f[ok], rsc[ok], dc[ok]
-        if R > 0:
-            facet = np.where(dist <= R, facet, -1)
-        found = facet >= 0
-        gap = np.zeros(p.m)
-        if np.any(found):
-            f = facet[found]
-            g, _ = gap_closest(xp[found], x[p.M.conn4[f]], rs[found], p.M.is_tri[f])
-            g[np.abs(g) <= self.touch_tol * cloud.radii[f]] = 0.0
-            gap[found] = g
-        p.facet, p.rs, p.gap = facet, rs, gap
-        p.lam = np.where(found, p.lam, 0.0)
+        self._store_projection(p, x, xp, facet, rs, dist,
+                               lambda f: self.touch_tol * cloud.radii[f])
 
     def _blind_zone_facet(self, p: Pass, cloud: FacetCloud, xp, old, which) -> np.ndarray:
         """For points xp that project inside no facet: a facet holding the closest point of the
