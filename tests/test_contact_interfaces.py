@@ -53,7 +53,6 @@ def test_stiffness_matches_finite_differences(ctype, params, variant):
             pytest.skip("no two_pass parameter")
         params = dict(params, two_pass=1)
     ci, X = build(ctype, params, tri=variant == "tri")
-    ci.area_term_transposed = False     # tied-elastic: the exact tangent (FEBio's: see below)
     x = X + 0.01 * np.random.default_rng(0).standard_normal(X.shape)
     f, K, Kfd = fd_stiffness(ci, x)
     assert ci.output()["active"] > 0
@@ -63,26 +62,6 @@ def test_stiffness_matches_finite_differences(ctype, params, variant):
     assert np.abs(f.reshape(-1, 3).sum(0)).max() <= 1e-12 * np.abs(f).max() * len(f)
     if ci.symmetric:
         assert np.abs(K - K.T).max() <= 1e-12 * np.abs(K).max()
-
-
-@pytest.mark.parametrize("variant", ["quad", "tri", "two_pass"])
-def test_tied_elastic_area_term_is_entered_transposed(variant):
-    """The area-change part entered transposed (``area_term_transposed``; off by default:
-    FEBio's symmetric solve reads the lower triangle, which with the exact tangent gives
-    co52/co53's iterates) differs from the exact tangent by an antisymmetric matrix."""
-    params = dict(CASES[[c for c, _ in CASES].index("tied-elastic")][1])
-    if variant == "two_pass":
-        params["two_pass"] = 1
-    ci, X = build("tied-elastic", params, tri=variant == "tri")
-    x = X + 0.01 * np.random.default_rng(0).standard_normal(X.shape)
-    ci.update(x, 0)
-    ci.area_term_transposed = True
-    _, K = assemble(ci, x)
-    ci.area_term_transposed = False
-    _, Kx = assemble(ci, x)
-    D = K - Kx
-    assert np.abs(D).max() > 1e-6 * np.abs(Kx).max()
-    assert np.abs(D + D.T).max() <= 1e-12 * np.abs(Kx).max()
 
 
 @pytest.mark.parametrize("ctype", ["sliding-facet-on-facet", "sliding-node-on-facet",

@@ -60,10 +60,8 @@ def test_symmetric_tangents_are_untouched_and_the_interfaces_flag_theirs():
     _, Ks, _, _ = _system()
     assert symmetric_storage(Ks, True, True) is Ks
     assert linear.SYMMETRIC_TRIANGLE == "upper"
-    # the interfaces whose exact tangent is not symmetric say so, and tied-elastic enters
-    # its exact tangent (the rule above does what its transposed area term used to)
+    # the interfaces whose exact tangent is not symmetric say so (then the rule above applies)
     assert SlidingElastic.symmetric is False and TiedElastic.symmetric is False
-    assert TiedElastic.area_term_transposed is False
 
 
 @pytest.mark.parametrize("name", available_backends())

@@ -22,8 +22,7 @@ area-change term K[b, a] += w S_b T ⊗ ∂j/∂x_a (not symmetric). With a symm
 the system enters it transposed (:func:`febkit.solver.system.symmetric_storage`: FEBio's
 symmetric storage keeps the lower triangle), which reproduces every iterate of co52/co53 — all
 21 steps to 7 digits, 114 iterations; read as the upper triangle the same tangent gives 102
-iterations and a failed step, and leaving the term out 73. ``area_term_transposed`` enters the
-term transposed in the element matrix itself (for tests).
+iterations and a failed step, and leaving the term out 73.
 """
 from __future__ import annotations
 
@@ -40,7 +39,6 @@ __all__ = ["TiedNodeOnFacet", "TiedElastic"]
 
 class _Tied(ContactInterface):
     always_update = False
-    area_term_transposed = False
 
     def _setup_passes(self, passes):
         self.passes = passes
@@ -89,14 +87,9 @@ class _Tied(ContactInterface):
                 fe[act] = fa.reshape(len(act), k)
                 if stiffness:
                     if dA is not None:
-                        # area-change term (f_b / A) ⊗ ∂A/∂x_a, entered transposed as FEBio's
-                        # (module docstring) unless area_term_transposed is False
+                        # the exact area-change term (f_b / A) ⊗ ∂A/∂x_a (module docstring)
                         F = fa.reshape(len(act), k) / A[:, None]
-                        kp3 = dA.shape[1]
-                        if self.area_term_transposed:
-                            Ka[:, :kp3, :] += dA[:, :, None] * F[:, None, :]
-                        else:
-                            Ka[:, :, :kp3] += F[:, :, None] * dA[:, None, :]
+                        Ka[:, :, :dA.shape[1]] += F[:, :, None] * dA[:, None, :]
                     Ke[act] = Ka
             T = p.lam + eps[:, None] * g
             p.gap = np.linalg.norm(g, axis=1)
@@ -166,8 +159,6 @@ class TiedElastic(_Tied):
     nodal = False
     always_update = True
     symmetric = False
-    #: the area-change part of the tangent as FEBio's (True) or the exact derivative (False)
-    area_term_transposed = False
     DEFAULTS = {
         "laugon": 0, "tolerance": 0.1, "gaptol": 0.0, "penalty": 1.0, "auto_penalty": 0,
         "update_penalty": 0, "two_pass": 0, "knmult": 1.0, "search_tol": 0.01,
