@@ -9,7 +9,6 @@ import scipy.sparse as sp
 
 from febkit.mechanics.contact.sliding_elastic import SlidingElastic
 from febkit.mechanics.contact.tied import TiedElastic
-from febkit.solver import linear
 from febkit.solver.assembly import SparsePattern
 from febkit.solver.linear import (
     available_backends,
@@ -59,7 +58,6 @@ def test_nonsymmetric_tangent_is_solved_with_its_lower_triangle(name):
 def test_symmetric_tangents_are_untouched_and_the_interfaces_flag_theirs():
     _, Ks, _, _ = _system()
     assert symmetric_storage(Ks, True, True) is Ks
-    assert linear.SYMMETRIC_TRIANGLE == "upper"
     # the interfaces whose exact tangent is not symmetric say so (then the rule above applies)
     assert SlidingElastic.symmetric is False and TiedElastic.symmetric is False
 
@@ -82,15 +80,3 @@ def test_symmetric_solvers_read_one_triangle(name):
     ls = make_linear_solver(name, symmetric=True)
     ls.factor(U)
     np.testing.assert_allclose(ls.solve(b), np.linalg.solve(upper, b), rtol=1e-10, atol=1e-12)
-
-
-def test_symmetric_triangle_lower_option():
-    P, Ks, Kn, _ = _system()
-    K = _full(P, Ks, Kn)
-    A = sp.csr_matrix(K)
-    A.sort_indices()
-    src, ptr, ind = symmetric_triangle(A, "lower")
-    U = sp.csr_matrix((A.data[src], ind, ptr), shape=A.shape)
-    np.testing.assert_array_equal(U.toarray(), np.tril(K).T)
-    for i in range(A.shape[0]):         # sorted columns, as PARDISO needs
-        assert np.all(np.diff(ind[ptr[i]:ptr[i + 1]]) > 0)

@@ -9,9 +9,8 @@ Usage by the nonlinear solver (one object per model / pattern lifetime)::
 
 ``K`` is a ``scipy.sparse`` CSR matrix with sorted column indices (what
 :class:`febkit.solver.assembly.SparsePattern` produces), either full or — for the symmetric
-types — just one triangle.  The symmetric types factor the symmetric matrix made of one
-triangle of a full ``K``, the upper one (:data:`SYMMETRIC_TRIANGLE`,
-:func:`symmetric_triangle`; all back ends alike).  A new analysis is done only when the
+types — just its upper triangle.  The symmetric types factor the symmetric matrix made of
+the upper triangle of a full ``K`` (:func:`symmetric_triangle`; all back ends alike).  A new analysis is done only when the
 sparsity pattern differs from the last one (same ``indptr``/``indices`` objects are recognised
 at once, other arrays are compared), so passing ``pattern.csr(data)`` or ``pattern.upper(data)``
 every time is cheap.
@@ -23,7 +22,7 @@ Back ends
              (METIS ordering) once per pattern, 22 numeric factorisation per :meth:`factor`,
              33 solve per :meth:`solve`.  Symmetric problems use mtype −2 (real symmetric
              indefinite, Bunch–Kaufman pivoting with 1e-8 pivot perturbation; robust when a
-             tangent loses definiteness) and one triangle (above); non-symmetric ones mtype 11.
+             tangent loses definiteness) and the upper triangle; non-symmetric ones mtype 11.
 ``scipy``    SuperLU (``scipy.sparse.linalg.splu``): minimum-degree ordering on AᵀA+A
              (``MMD_AT_PLUS_A``, good for FE matrices with a symmetric structure); for symmetric
              matrices symmetric mode with a small diagonal pivot threshold, which keeps the
@@ -160,7 +159,7 @@ def make_linear_solver(name: str = "auto", symmetric: bool = True, **options) ->
     ----------
     name : ``"auto"``, ``"pardiso"``, ``"scipy"`` (SuperLU) or ``"scipy-factorized"``
         (case-insensitive; ``"superlu"`` = ``"scipy"``, ``"mkl"`` = ``"pardiso"``).
-    symmetric : whether the matrices are symmetric (then only one triangle of a full
+    symmetric : whether the matrices are symmetric (then only the upper triangle of a full
         matrix is used, :func:`symmetric_triangle`; PARDISO mtype −2); ``False`` → general
         unsymmetric (mtype 11 / full LU).
     options : back-end options: PARDISO ``threads`` (None = one thread below
@@ -200,41 +199,24 @@ def _check_square_csr(K):
     return K
 
 
-#: the triangle of a full matrix that the symmetric solvers read (both back ends alike).
-#: FEBio's symmetric storage (``CompactSymmMatrix``) keeps the *lower* one; the mechanics
-#: system enters non-symmetric tangents transposed instead
-#: (:func:`febkit.solver.system.symmetric_storage`), which leaves every symmetric model's
-#: matrix bit for bit as it was
-SYMMETRIC_TRIANGLE = "upper"
-
-
-def symmetric_triangle(K, triangle=None):
-    """The symmetric matrix a symmetric solver factors for ``K``, in upper-triangle CSR
-    storage: ``(src, indptr, indices)``, with its values ``K.data[src]`` (``src`` None:
-    ``K.data`` itself). A full ``K`` gives its ``triangle`` (default
-    :data:`SYMMETRIC_TRIANGLE`; the lower one is transposed into upper storage); an input
-    holding only one triangle (and the diagonal) is that triangle, whatever ``triangle``."""
-    triangle = triangle or SYMMETRIC_TRIANGLE
-    if triangle not in ("lower", "upper"):
-        raise ValueError("triangle must be 'lower' or 'upper'")
+def symmetric_triangle(K):
+    """The symmetric matrix a symmetric solver factors for ``K`` (all back ends alike): its
+    upper triangle, in CSR storage ``(src, indptr, indices)`` with the values
+    ``K.data[src]`` (``src`` None: ``K`` holds only its upper triangle and is used as it is).
+    FEBio's symmetric storage (``CompactSymmMatrix``) keeps the *lower* triangle; the
+    mechanics system enters non-symmetric tangents transposed instead
+    (:func:`febkit.solver.system.symmetric_storage`), which leaves every symmetric model's
+    matrix bit for bit as it was."""
     n = K.shape[0]
     rows = np.repeat(np.arange(n, dtype=np.int32 if n < 2**31 else np.int64),
                      np.diff(K.indptr))
     up = K.indices >= rows
     if up.all():
         return None, K.indptr, K.indices
-    if triangle == "upper" and not (K.indices <= rows).all():
-        src = np.flatnonzero(up)
-        ptr = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(np.bincount(rows[src], minlength=n), out=ptr[1:])
-        return src, ptr, K.indices[src]
-    # the lower triangle, transposed: its compressed columns are the upper triangle's rows
-    # (the row indices come out sorted); the data carried along are the positions in K.data
-    del up
-    src = np.flatnonzero(K.indices <= rows)
-    L = sp.csr_matrix((src, K.indices[src], np.concatenate(([0], np.cumsum(
-        np.bincount(rows[src], minlength=n))))), shape=(n, n)).tocsc()
-    return np.asarray(L.data, dtype=np.int64), L.indptr, L.indices
+    src = np.flatnonzero(up)
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows[src], minlength=n), out=ptr[1:])
+    return src, ptr, K.indices[src]
 
 
 def _symmetric_full(K):

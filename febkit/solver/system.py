@@ -26,7 +26,7 @@ def symmetric_storage(Ke: np.ndarray, symmetric_tangent: bool, symmetric_solver:
 
     FEBio's symmetric global matrix stores the *lower* triangle of the assembled element
     matrices (``CompactSymmMatrix``: K[I, J] for I ≥ J); febkit's symmetric solvers read the
-    upper one (:data:`febkit.solver.linear.SYMMETRIC_TRIANGLE`). For a symmetric tangent the
+    upper one (:func:`febkit.solver.linear.symmetric_triangle`). For a symmetric tangent the
     two are the same; a tangent that is not (sliding-elastic, tied-elastic:
     ``symmetric = False``) is therefore entered transposed, so that the solver sees FEBio's
     matrix: co52/co53 then reproduce FEBio's iterates with the exact tied-elastic tangent, and
