@@ -163,7 +163,8 @@ class MechanicsSystem:
             for blk in list(self.p.blocks) + list(self.p.rigid_blocks):
                 rho = _num(self.p.model.materials[blk.material_name].params.get("density"), 1.0)
                 fe = body_force(blk.etype, self.p.X[blk.conn], rho, b)
-                lm = (3 * blk.conn[:, :, None] + np.arange(3)).reshape(len(blk.conn), -1)
+                lm = blk.lm if blk.lm is not None else (      # rigid blocks have none
+                    3 * blk.conn[:, :, None] + np.arange(3)).reshape(len(blk.conn), -1)
                 np.add.at(f, lm.ravel(), fe.ravel())
         self.fbody = f
         return f
