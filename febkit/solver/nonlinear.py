@@ -203,6 +203,11 @@ def line_search(system, ui, R0, Ui, settings: SolverSettings, stats: StepStats):
             s_new = B / (2 * A)
         n += 1
         if s_new < settings.lsmin:
+            # FEBio evaluates the residual at the too-small step before falling back to 0.5
+            # (its rhs counts: no fallback in the reference logs costs fewer than 3 evaluations;
+            # co47 step 1 iteration 5, mi03, mi30 and mi32 match FEBio's counts only so)
+            system.residual(Ui + s_new * ui)
+            stats.rhs_evals += 1
             s = 0.5
             R1 = system.residual(Ui + s * ui)
             stats.rhs_evals += 1
@@ -215,8 +220,12 @@ def line_search(system, ui, R0, Ui, settings: SolverSettings, stats: StepStats):
         if abs(r1) < best[0]:
             best = (abs(r1), s, R1)
     if r > settings.lstol and n >= settings.lsiter and best[1] != s:
+        # lsiter used up: the step with the smallest |r1| and its residual (co13 step 49: FEBio's
+        # step and energy norm are those of the best point, not the last). FEBio counts no
+        # evaluation here (no exhausted search in the reference logs costs more than lsiter + 1);
+        # febkit re-evaluates only to put the system state (trial point, contact projections)
+        # back at that step, so it is not counted.
         s, R1 = best[1], system.residual(Ui + best[1] * ui)
-        stats.rhs_evals += 1
     return s, R1
 
 
