@@ -71,3 +71,57 @@ def test_febkit_log(tmp_path):
     assert log.termination == "normal"
     assert len(log.steps) == res.time_steps
     assert log.totals["equilibrium_iterations"] == res.iterations == len(log.iterations)
+
+
+def _augmentation_blocks(path):
+    """The augmentation reports of a main log: per block the header and its rows
+    (interface number, label, current, required or '***')."""
+    import gzip
+    import re
+    opener = gzip.open if str(path).endswith(".gz") else open
+    blocks, cur, iface = [], None, None
+    with opener(path, "rt") as f:
+        for line in f:
+            m = re.match(r"\.{24} augmentation # (\d+)$", line.rstrip("\n"))
+            if m:
+                cur = [int(m.group(1))]
+                blocks.append(cur)
+                continue
+            if cur is None:
+                continue
+            m = re.match(r" sliding interface # (\d+)$", line.rstrip("\n"))
+            if m:
+                iface = int(m.group(1))
+                continue
+            m = re.match(r"    (normal force|gap function|D multiplier|maximum gap ) : "
+                         r"(.{15})(.{15}|       \*\*\*)$", line.rstrip("\n"))
+            if m:
+                req = m.group(3).strip()
+                cur.append((iface, m.group(1), float(m.group(2)),
+                            req if req == "***" else float(req)))
+            elif "CURRENT" not in line:
+                cur = None
+    return blocks
+
+
+@needs_ref
+@pytest.mark.parametrize("name", ["co52", "co16"])
+def test_febkit_log_prints_febio_augmentation_reports(name, tmp_path):
+    """The augmentation blocks of febkit's log are FEBio's, line layout and numbers (co52:
+    tied-elastic, all 21; co16: node-on-facet with friction, the 40 before the two codes'
+    iterations part at step 23)."""
+    import febkit
+    febkit.solve(REF / "inputs" / f"{name}.feb", log=tmp_path / f"{name}.log")
+    ours = _augmentation_blocks(tmp_path / f"{name}.log")
+    ref = _augmentation_blocks(REF / "results" / name / "febio.log.gz")
+    n = len(ref) if name == "co52" else 40
+    assert len(ours) >= n and len(ref) >= n
+    for a, b in zip(ours[:n], ref[:n]):
+        assert a[0] == b[0] and len(a) == len(b) > 1
+        for ra, rb in zip(a[1:], b[1:]):
+            assert ra[:2] == rb[:2] and ra[3] == rb[3]
+            assert ra[2] == pytest.approx(rb[2], rel=1e-5, abs=1e-12)
+    log = read_log(tmp_path / f"{name}.log")          # and the reader counts them
+    if name == "co52":
+        refit = pd.read_csv(REF / "results" / name / "iterations.csv.gz")
+        assert list(log.iterations["augmentation"]) == list(refit["augmentation"])

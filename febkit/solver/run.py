@@ -54,6 +54,17 @@ class MainLog:
                    f"\t   energy              {Ei:e}    {Ec:e}    {Er:e} \n"
                    f"\t   displacement        {Ui:e}    {Uc:e}    {Ur:e} \n\n")
 
+    def augmentation(self, n, blocks):
+        """FEBio's report of augmentation n of the time step: per interface (number, rows of
+        (label, current, required or None))."""
+        out = [f"........................ augmentation # {n}\n"]
+        for k, rows in blocks:
+            out.append(f" sliding interface # {k}\n                        CURRENT        REQUIRED\n")
+            for label, cur, req in rows:
+                tail = f"{req:15e}" if req is not None else "       ***"
+                out.append(f"    {label} : {cur:15e}{tail}\n")
+        self.write("".join(out))
+
     def retry(self, reason, t, n):
         self.write(f"\n ***  {reason}\n Retrying time step. Retry attempt {n} of max allowed "
                    f"retries, new time: {fmt9(t)}\n")
@@ -131,6 +142,7 @@ class _Driver:
         self.log.t = t
         self.log.write(f"\n===== beginning time step {self.step_counter + 1} : {fmt9(t)} =====\n")
         system = MechanicsSystem(self.p, self.bcs, self.cache, t, self.settings.symmetric)
+        system.log = self.log
         stats = solve_step(system, self.settings, self.log)
         self.last_system = system
         return stats

@@ -334,14 +334,24 @@ class MechanicsSystem:
         """Kᵀ x = b with the current factorisation (Broyden's updates need it)."""
         return self.cache["solver"].solve_transpose(b)
 
+    #: where augmentation reports go (an object with ``augmentation(n, blocks)``, the main log)
+    log = None
+
     def augment(self, stats) -> bool:
-        """Three-field augmented-Lagrangian passes (True: not converged, iterate again)."""
+        """Three-field and contact augmented-Lagrangian passes (True: not converged, iterate
+        again). The contact interfaces' norms go to the log as FEBio prints them."""
         changed = False
         for b in self.p.blocks:
             if getattr(b.domain, "laugon", False):
                 changed |= not b.domain.augment(self.x[b.conn], stats.augmentations)
-        for c in self.contacts:
+        blocks = []
+        for k, c in enumerate(self.contacts, 1):
             changed |= not c.augment(self.x, stats.augmentations)
+            rows = augmentation_rows(c)
+            if rows:
+                blocks.append((k, rows))
+        if self.log is not None and blocks:
+            self.log.augmentation(stats.augmentations + 1, blocks)
         return changed
 
     def accept(self, du):
@@ -367,3 +377,23 @@ class MechanicsSystem:
         self.p.body_reactions = reac
         for c in self.contacts:
             c.accept(self.x)
+
+
+def augmentation_rows(c) -> list:
+    """The rows FEBio prints for contact interface ``c`` after an augmentation, as (label,
+    current, required or None for ``***``), from the norms of its last ``augment`` (empty when
+    it does not augment). Sliding node-on-facet and facet-on-facet: the relative change of
+    the multiplier norm and the gap norm; sliding-elastic and tied-elastic: the same change
+    ("D multiplier") and the largest gap (their FEBio logs, co16, co44, co52)."""
+    a = getattr(c, "last_augment", None)
+    if getattr(c, "laugon", 0) != 1 or not a:
+        return []
+    gaptol = float(c.num("gaptol")) if c.param("gaptol") is not None else 0.0
+    req = gaptol if gaptol > 0 else None
+    tol = c.num("tolerance")
+    if "gnorm" in a:
+        return [("normal force", a["lnorm"], tol), ("gap function", a["gnorm"], req)]
+    if "maxgap" in a:
+        return [("D multiplier", a.get("lnorm", a.get("pctn")), tol),
+                ("maximum gap ", a["maxgap"], req)]
+    return []

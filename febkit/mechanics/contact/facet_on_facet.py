@@ -198,6 +198,9 @@ class ClosestPointInterface(ContactInterface):
     _pair_committed = None
 
     def begin_increment(self, x, t):
+        # the gap norm of a time step's first augmentation is its rms gap itself (FEBio's
+        # logs: co16's first report of every step is rms, not its change since the last step)
+        self.prev_rms = 0.0
         if self._pair_committed is not None:
             for p, (f, rs) in zip(self.passes, self._pair_committed):
                 p.facet, p.rs = f.copy(), rs.copy()

@@ -108,8 +108,12 @@ class _Tied(ContactInterface):
         x = np.asarray(x, dtype=float)
         tol = self.num("tolerance")
         old, new = [], []
+        maxgap = 0.0
         for p in self.passes:
             g, _ = self._gvec(p, x)
+            on = p.facet >= 0
+            if np.any(on):
+                maxgap = max(maxgap, float(np.max(np.linalg.norm(g[on], axis=1))))
             old.append(p.lam)
             new.append(np.where((p.facet >= 0)[:, None], p.lam + (p.eps * self.penalty_scale)[:, None] * g, 0.0))
         o, n = np.concatenate(old), np.concatenate(new)
@@ -126,7 +130,7 @@ class _Tied(ContactInterface):
         if self.always_update or not conv:
             for p, v in zip(self.passes, new):
                 p.lam = v
-        self.last_augment = {"pctn": pctn, "normL0": L0, "normL1": L1}
+        self.last_augment = {"pctn": pctn, "maxgap": maxgap, "normL0": L0, "normL1": L1}
         return conv
 
 
