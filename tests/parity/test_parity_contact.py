@@ -16,6 +16,12 @@ FAST = {"co01", "co02", "co26", "co35", "co16", "co17", "co18", "co44", "co45", 
 #: Coulomb friction problems that still miss a tolerance (measured; see the docstrings of
 #: febkit.mechanics.contact.node_on_facet / sliding_elastic for what was matched)
 FRICTION_OFF = {
+    "co16": "396 vs 516 iterations (-23 %; displacements 5.2e-5, stresses 1.2e-4, 50 (50) "
+            "steps): equal to FEBio's iteration by iteration through step 22, then FEBio's "
+            "Newton iterations converge linearly (step 23: R·R 7.4e-16, 4.3e-16 where "
+            "febkit's fall quadratically to 2.4e-17, 1.3e-24) and need 7-17 iterations per "
+            "step where febkit needs 3-6; no friction point is within 2e-3 of the slip "
+            "threshold there. Within the 20 % on an earlier machine, so round-off moves it",
     "co20": "stresses 3.8e-3 off (displacements 1.9e-4; node-on-facet augmented Lagrangian "
             "two-pass friction, 53 vs 52 steps, 583 vs 569 iterations)",
     "co21": "1.5e-2 of max |u| (node-on-facet augmented Lagrangian two-pass friction: the "
@@ -27,13 +33,18 @@ FRICTION_OFF = {
 }
 #: known to miss a tolerance (session 1 measurements; see the contact issue's notes)
 KNOWN_OFF = {
-    "co36": "rigid reaction 2.6e-3 of max |F|: Fz and Mx equal FEBio's to 7 digits; Fx and My "
-            "(quarter model: ~1e-3 of Fz, carried by the symmetry-plane supports) differ by "
-            "5e-4 — FEBio's change sign from step to step, febkit's grow smoothly; "
-            "displacements 2.8e-7, stresses 6.4e-7, 145 (145) iterations",
+    "co36": "rigid reaction Fx, My, Mz off by up to 3.7e-3 of max |F| (everything else equal "
+            "to 7 digits: displacements 2.8e-7, stresses 6.4e-7, 145 (145) iterations): the "
+            "model is mirror-symmetric about x = 0 and four primary nodes on that plane "
+            "(x fixed) project onto a rigid edge between two mirror facets, an exact tie; "
+            "the facet taken decides only the sign of their x-force on the rigid body. "
+            "FEBio's pick changes with the round-off of its projection each time a node is "
+            "searched again (flipping those terms reproduces its Fx/My/Mz at all 14 steps "
+            "to 1.2e-8); no deterministic rule matches it",
     "co37": "path decided by round-off (facet-on-facet augmented Lagrangian): a 1e-10 change "
-            "of the penalty gives either FEBio's 345 iterations and du 2e-9, or 348 and ds "
-            "1.5e-3 (a near-miss displacement test at step 8)",
+            "of the penalty gives either FEBio's 345 iterations and du 1e-7 (as now on "
+            "x86-64 with the numba kernels), or 348 and ds 1.5e-3 (a near-miss displacement "
+            "test at step 8)",
     "co38": "7e-3 of max |u|, 14 (14) steps, 81 vs 84 iterations (sliding-elastic augmented "
             "Lagrangian: the surfaces start exactly touching, 80 points per contact with "
             "|g| < 1e-15; which of them FEBio counts as penetrating is round-off)",
