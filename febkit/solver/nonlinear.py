@@ -177,55 +177,60 @@ class Broyden:
 
 
 def line_search(system, ui, R0, Ui, settings: SolverSettings, stats: StepStats):
-    """Bonet–Wood line search on r(s) = ui·R(Ui + s ui) (semantics §3.5). Returns (s, R1)."""
+    """Bonet–Wood line search on r(s) = ui·R(Ui + s ui) (semantics §3.5). Returns (s, R1).
+
+    At most ``lsiter`` residual evaluations s₀ = 1, s₁, …; each one with r > lstol gives the
+    next step from the quadratic fit, but the step that follows the ``lsiter``-th evaluation is
+    not evaluated: the search is then exhausted and takes the evaluated step with the smallest
+    |ui·R|, evaluated once more (counted; lsiter + 1 evaluations in all). co13 step 49: FEBio's
+    step and energy norm are those of the best point, not the last; co47 step 1 iterate 9:
+    with the unevaluated sixth step among the candidates febkit took s = 0.088457 there, FEBio
+    0.088339 (0.088332 without it). A step below ``lsmin`` that is evaluated (i.e. before the
+    search is exhausted) is followed by a fall-back to s = 0.5 (its rhs counts: no fallback in
+    the reference logs costs fewer than 3 evaluations; co47 step 1 iteration 5, mi03, mi30 and
+    mi32 match FEBio's counts only so).
+    """
     s = 1.0
     R1 = system.residual(Ui + s * ui)
     stats.rhs_evals += 1
     if settings.lstol <= 0:
         return s, R1
     r0 = ui @ R0
-    r1 = ui @ R1
-    r = 0.0 if abs(r1) < 1e-17 or r0 == 0 else abs(r1 / r0)
-    best = (abs(r1), s, R1)
     n = 0
-    while r > settings.lstol and n < settings.lsiter:
-        a = r0 / r1
-        A = 1.0 + a * (s - 1.0)
-        B = a * s * s
-        D = B * B - 4.0 * A * B
-        if D >= 0:
-            s_new = (B + math.sqrt(D)) / (2 * A)
-            if s_new < 0:
-                s_new = (B - math.sqrt(D)) / (2 * A)
-            if s_new < 0:
-                s_new = 0.0
-        else:
-            s_new = B / (2 * A)
-        n += 1
-        if s_new < settings.lsmin:
-            # FEBio evaluates the residual at the too-small step before falling back to 0.5
-            # (its rhs counts: no fallback in the reference logs costs fewer than 3 evaluations;
-            # co47 step 1 iteration 5, mi03, mi30 and mi32 match FEBio's counts only so)
-            system.residual(Ui + s_new * ui)
-            stats.rhs_evals += 1
-            s = 0.5
+    smin, rmin = s, None
+    while True:
+        if n > 0:
             R1 = system.residual(Ui + s * ui)
             stats.rhs_evals += 1
-            return s, R1
-        s = s_new
+            if s < settings.lsmin:
+                s = 0.5
+                R1 = system.residual(Ui + s * ui)
+                stats.rhs_evals += 1
+                return s, R1
+        r1 = ui @ R1
+        if rmin is None or abs(r1) < rmin:
+            smin, rmin = s, abs(r1)
+        r = 0.0 if abs(r1) < 1e-17 or r0 == 0 else abs(r1 / r0)
+        if r > settings.lstol:
+            a = r0 / r1
+            A = 1.0 + a * (s - 1.0)
+            B = a * s * s
+            D = B * B - 4.0 * A * B
+            if D >= 0:
+                s = (B + math.sqrt(D)) / (2 * A)
+                if s < 0:
+                    s = (B - math.sqrt(D)) / (2 * A)
+                if s < 0:
+                    s = 0.0
+            else:
+                s = B / (2 * A)
+            n += 1
+        if not (r > settings.lstol and n < settings.lsiter):
+            break
+    if n >= settings.lsiter:
+        s = smin
         R1 = system.residual(Ui + s * ui)
         stats.rhs_evals += 1
-        r1 = ui @ R1
-        r = 0.0 if abs(r1) < 1e-17 else abs(r1 / r0)
-        if abs(r1) < best[0]:
-            best = (abs(r1), s, R1)
-    if r > settings.lstol and n >= settings.lsiter and best[1] != s:
-        # lsiter used up: the step with the smallest |r1| and its residual (co13 step 49: FEBio's
-        # step and energy norm are those of the best point, not the last). FEBio counts no
-        # evaluation here (no exhausted search in the reference logs costs more than lsiter + 1);
-        # febkit re-evaluates only to put the system state (trial point, contact projections)
-        # back at that step, so it is not counted.
-        s, R1 = best[1], system.residual(Ui + best[1] * ui)
     return s, R1
 
 

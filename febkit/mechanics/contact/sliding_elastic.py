@@ -78,9 +78,18 @@ area change and the turning of t̂) — with these, co46's iteration counts equa
 100 steps. Read off FEBio's reference results:
 
 * the reference point ξₚ is the intersection found by the evaluations of the *first*
-  iteration of each time step (the initial residual and the first line search), or the
-  first intersection of a point that comes into contact later; it is not carried across
-  steps (co46: the recovered stick tractions measure the slip after the first iterate only,
+  iteration of each time step (the initial residual and the first line search) at the
+  points *in contact* there (not released: λ + εg ≥ 0); it is not carried across steps. A
+  point without a reference — released or not projected in the first iteration — slips for
+  the rest of the step ("slip upon first contact"), along FEBio's s₁, the tangential relative
+  motion since the last converged state (:meth:`SlidingElastic._slip_tangent`). co47 step 1,
+  iterate 7 (no contact at the base point or at small s; 8 points per pass in contact at
+  the trial s ≈ 0.47, 4 of them separated in the first iteration): s = 0.083343, R·R
+  1.702775e-04, energy 6.418010e-05, Δu·Δu 1.462992e-02, FEBio's numbers to all printed
+  digits (before: 0.082444 with references set for every projected point and for later
+  first contacts; 0.082124 with the references restricted but the friction of the
+  reference-less points dropped, the converged-intersection direction being undefined in
+  step 1) (co46: the recovered stick tractions measure the slip after the first iterate only,
   and with this rule co46 matches FEBio to 1e-12 with identical iteration counts);
 * the stick reaction goes to the secondary at the reference point (co44, deformable
   secondary: FEBio's residuals at every iterate of the first sliding steps are reproduced to
@@ -120,11 +129,10 @@ Ruled out (co44/co45, restarted from FEBio's converged states): resetting the re
 at the initial residual (breaks co44 from step 26 on); the slipping points' stiffness at a
 step's first reformation taken from the previous step's stick/slip state (co45's first Δu
 1.01 vs FEBio's 0.372); dropping the tangential multiplier of slipping points in the
-augmentation (co44's step-38 norms 4.4e-2, 9.4e-2). Not found: co47 departs from FEBio in
-the line search of step 1, iterate 7, where the trial points lie near s = 0.47 and s = 1 (the
-residual curve near FEBio's s = 0.0833 is the same as febkit's); the slip traction variants
-(normal part from the trial, slip criterion on t_N, slip direction w.r.t. the secondary
-normal, stick everywhere, frictionless slip) move febkit's s only between 0.0820 and 0.0830.
+augmentation (co44's step-38 norms 4.4e-2, 9.4e-2). Open: co47 now departs in step 1,
+iterate 8 (s 0.098933 vs FEBio's 0.098693), whose line search evaluates s ≈ 13 (76 points
+per pass in contact, all slipping); s₁ for the referenced slipping points as well gives
+0.098939 there (and co47 246 iterations) but moves co44 (4.8e-6, 395 iterations) and co48.
 co48's first iterate is 4.6e-5 off in R·R with fric_coeff = 0 as well, so it is not a
 friction rule. co45 departs in step 12 (FEBio: 27 iterations and 2 augmentations, febkit 12
 and none; 1e-1 apart at the step's end, 1.4e-5 at t = 1).
@@ -190,6 +198,36 @@ class SlidingElastic(ContactInterface):
         for p in self.passes:
             p.fric = FrictionHistory(p.m, 3, al=self.laugon == 1) if self.friction else None
 
+    def begin_increment(self, x, t):
+        super().begin_increment(x, t)
+        self._xprev = np.array(x, dtype=float, copy=True)
+
+    def _slip_tangent(self, p, act, x, nu, g):
+        """FEBio's slip direction s₁ of the points ``act`` (unit, 0 where undefined): the
+        tangential part of c(−g)·knmult + (x₁ − x₁ₚ) − (x₂ − x₂ₚ), with x₁ the primary point,
+        x₂ the secondary point at the current intersection, subscript p their positions in the
+        last converged state, and c = (I − νν) m/|j| the change m = Δg₁×g₂ + g₁×Δg₂ of the
+        primary area normal since then (Zimmerman & Ateshian 2018)."""
+        xprev = getattr(self, "_xprev", None)
+        if xprev is None:
+            xprev = x
+        f = p.facet[act]
+        xpn, xpn0 = x[p.pnodes_x[act]], xprev[p.pnodes_x[act]]
+        x1, gc, _ = primary_point(xpn, p.Np[act], p.dNp[act])
+        x1p, gcp, _ = primary_point(xpn0, p.Np[act], p.dNp[act])
+        M, _, _ = G.shape(p.rs[act], p.M.is_tri[f])
+        x2 = G.surface_point(x[p.M.conn4[f]], M)
+        x2p = G.surface_point(xprev[p.M.conn4[f]], M)
+        dgc = gc - gcp
+        mvec = np.cross(dgc[:, 0], gc[:, 1]) + np.cross(gc[:, 0], dgc[:, 1])
+        detJ = np.linalg.norm(np.cross(gc[:, 0], gc[:, 1]), axis=1)
+        def Nh(v):
+            return v - np.einsum("mi,mi->m", v, nu)[:, None] * nu
+        c = Nh(mvec) / detJ[:, None]
+        v = Nh(c * (-g)[:, None] * self.knmult + (x1 - x1p) - (x2 - x2p))
+        nrm = np.linalg.norm(v, axis=1)
+        return np.where((nrm > 0)[:, None], v / np.where(nrm > 0, nrm, 1.0)[:, None], 0.0)
+
     def _scale(self) -> float:
         return self.penalty_scale * self.psf
 
@@ -220,12 +258,14 @@ class SlidingElastic(ContactInterface):
                 found &= g <= R
             eps = p.eps * self._scale()
             lam = np.where(found, p.lam, 0.0)
+            engaged = found.copy()       # not released: FEBio keeps the point's facet
             if not self.tension:
+                engaged &= ~(lam + eps * g < 0)
                 lam = np.where(lam + eps * g < 0, 0.0, lam)
             p.facet = np.where(found, facet, -1)
             p.rs, p.gap, p.lam = rs, np.where(found, g, 0.0), lam
             if self.friction:
-                self._friction_reference(p, iteration)
+                self._friction_reference(p, iteration, engaged)
             changed |= p.refresh_blocks()
         return changed
 
@@ -261,17 +301,14 @@ class SlidingElastic(ContactInterface):
         return out
 
     # ------------------------------------------------------------------ friction
-    def _friction_reference(self, p: Pass, iteration):
+    def _friction_reference(self, p: Pass, iteration, engaged):
         h = p.fric
         if iteration == 0:
-            # the evaluations of the first iteration (re)set the stick reference
-            h.ref_facet = p.facet.copy()
+            # the evaluations of the first iteration (re)set the stick reference, for the
+            # points in contact there only (a released point has no facet in FEBio); a point
+            # without a reference slips for the rest of the step (co47 step 1, iterate 7)
+            h.ref_facet = np.where(engaged, p.facet, -1)
             h.ref_rs = p.rs.copy()
-        else:
-            # a point meeting the secondary surface later gets its reference there
-            new = (h.ref_facet < 0) & (p.facet >= 0)
-            h.ref_facet = np.where(new, p.facet, h.ref_facet)
-            h.ref_rs = np.where(new[:, None], p.rs, h.ref_rs)
 
     def _friction(self, p: Pass, x, act, tn, eps, fe, Ke):
         """Friction at the points in contact ``act``: replaces the frictionless force and
@@ -328,6 +365,11 @@ class SlidingElastic(ContactInterface):
         gctn = np.linalg.norm(gct, axis=1)
         back = ~moved & (cf >= 0) & (ea * gctn > tiny)
         shat = np.where(back[:, None], -gct / np.where(gctn > 0, gctn, 1.0)[:, None], shat)
+        # a point without a reference ("slip upon first contact") slips along −s₁, the
+        # relative motion since the last converged state (:meth:`_slip_tangent`), with no ∂t̂
+        # stiffness
+        shat = np.where((~hist)[:, None], -self._slip_tangent(p, act, x, nu, p.gap[act]), shat)
+        has_dir = has_dir & hist
         t = np.where(stick[:, None], t_tr,
                      -tna[:, None] * nu + (self.mu * tna)[:, None] * shat)
         h.cur_t[act] = h.cur_vec[act] = t
