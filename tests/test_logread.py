@@ -125,3 +125,35 @@ def test_febkit_log_prints_febio_augmentation_reports(name, tmp_path):
     if name == "co52":
         refit = pd.read_csv(REF / "results" / name / "iterations.csv.gz")
         assert list(log.iterations["augmentation"]) == list(refit["augmentation"])
+
+
+_EVENT = ("AUTO STEPPER", "MUST POINT", "failed to converge", "Retrying", "beginning time step",
+          "negative jacobian", "Negative jacobian", "converged at time", "WARNING", "ERROR")
+
+
+def _log_events(path):
+    """Event lines of a main log from its first time step on: banners, stepper messages,
+    failures and retries, and the text of every WARNING / ERROR box."""
+    import gzip
+    opener = gzip.open if str(path).endswith(".gz") else open
+    with opener(path, "rt") as f:
+        lines = [line.rstrip() for line in f]
+    first = next(i for i, t in enumerate(lines) if "beginning time step" in t)
+    return [t for t in lines[first:] if any(k in t for k in _EVENT) or t.startswith(" * ")]
+
+
+@needs_ref
+@pytest.mark.parametrize("name", ["mi03", "co04", "co19", "kb10", "kb11", "co28"])
+def test_febkit_log_time_stepper_messages_are_febio_s(name, tmp_path):
+    """Time-step banners, the auto stepper's and must-point controller's messages, warning
+    boxes (mi03: a diverging iteration and 74 BFGS update limits; co04, co19: no force
+    acting), the linear solver note at each analysis step (kb10, kb11), a failed increment
+    (co28: 124
+    negative jacobians) and its retry: the same lines as FEBio's log, in the same order
+    (problems whose iterations match FEBio's; kb11 has a second analysis step whose dtmax
+    curve cuts its first step size)."""
+    import febkit
+    febkit.solve(REF / "inputs" / f"{name}.feb", log=tmp_path / f"{name}.log")
+    ours = _log_events(tmp_path / f"{name}.log")
+    ref = _log_events(REF / "results" / name / "febio.log.gz")
+    assert ours == ref

@@ -62,7 +62,7 @@ class IterationRecord:
 
     iteration: int
     rhs_evals: int
-    reformations: int
+    reformations: int          # since the step start or its last augmentation (FEBio's m_nref)
     stiffness_updates: int
     line_search: float
     norms: tuple  # (R_init, R_cur, R_req, E_init, E_cur, E_req, U_init, U_cur, U_req)
@@ -74,6 +74,9 @@ class StepStats:
     rhs_evals: int = 0
     reformations: int = 0
     augmentations: int = 0
+    #: reformations since the step start or the last augmentation (FEBio's m_nref: what its
+    #: log prints per iteration and in the step's convergence summary)
+    nref: int = 0
     records: list = field(default_factory=list)
 
 
@@ -241,17 +244,15 @@ def solve_step(system, settings: SolverSettings, log=None) -> StepStats:
     n = system.neq
     Ui = np.zeros(n)
 
-    refs = [0]    # reformations since the step start or the last augmentation (FEBio's m_nref)
-
     def reform():
-        if refs[0] >= settings.max_refs:
+        if stats.nref >= settings.max_refs:
             raise StepFailed(f"max_refs ({settings.max_refs}) stiffness reformations reached")
         Fd = system.reform()
         stats.reformations += 1
-        refs[0] += 1
+        stats.nref += 1
         qn.reset()
         if log:
-            log.reformation(stats.reformations)
+            log.reformation(stats.nref)
         return Fd
 
     R = system.initial_residual()   # previous configuration, prescribed nodes not yet moved
@@ -262,6 +263,8 @@ def solve_step(system, settings: SolverSettings, log=None) -> StepStats:
     while True:
         if not np.all(np.isfinite(R0)):
             raise StepFailed("NaN or infinite value in the residual")
+        if log:
+            log.iteration_start(stats.iterations + 1)
         ui = qn.solve(system, R0)
         if not np.all(np.isfinite(ui)):
             raise StepFailed("NaN or infinite value in the solution")
@@ -290,21 +293,24 @@ def solve_step(system, settings: SolverSettings, log=None) -> StepStats:
             ok = False
         if settings.diverge_reform and normE1 > normEm:
             ok = False
-        if not ok and normR1 < settings.min_residual:
+        no_force = not ok and normR1 < settings.min_residual
+        if no_force:
             ok = True
         if settings.max_residual > 0 and normR1 >= settings.max_residual:
             raise StepFailed("residual exceeds max_residual")
-        rec = IterationRecord(stats.iterations, stats.rhs_evals, stats.reformations, qn.nups, s,
+        rec = IterationRecord(stats.iterations, stats.rhs_evals, stats.nref, qn.nups, s,
                               (normRi, normR1, settings.rtol * normRi,
                                normEi, normE1, settings.etol * normEi,
                                normUi, normu, settings.dtol ** 2 * normU))
         stats.records.append(rec)
         if log:
             log.iteration(rec)
+            if no_force:
+                log.warning(["No force acting on the system."])
         if ok:
             if system.augment(stats):
                 stats.augmentations += 1
-                refs[0] = 0
+                stats.nref = 0
                 R1 = system.residual(Ui)
                 stats.rhs_evals += 1
                 R0 = R1
@@ -320,6 +326,8 @@ def solve_step(system, settings: SolverSettings, log=None) -> StepStats:
             normEm = normEi = normE1
             normRi = normR1
             do_reform = True
+            if log:
+                log.warning(["Problem is diverging. Stiffness matrix will now be reformed"])
         if not do_reform:
             ok_update = (qn.update(s, ui, R0, R1, system) if isinstance(qn, Broyden)
                          else qn.update(s, ui, R0, R1))

@@ -27,7 +27,11 @@ LOAD_TYPES = {"LOAD": 0, "0": 0, "FOLLOW": 1, "1": 1, "TARGET": 2, "2": 2}
 
 
 class NegativeJacobianFailure(StepFailed):
-    pass
+    """A negative Jacobian in ``count`` elements (FEBio reports the count in the log)."""
+
+    def __init__(self, reason: str, count: int = 1):
+        super().__init__(reason)
+        self.count = int(count)
 
 
 def _num(p, default=0.0):
@@ -266,10 +270,11 @@ def evaluate_block(b: Block, x, stiffness: bool) -> BlockResult:
     try:
         r = b.domain.evaluate(x, stiffness=stiffness)
     except NegativeJacobian as e:
-        ids = b.ids[np.atleast_1d(getattr(e, "elements", [0]))[:3]]
+        bad = np.atleast_1d(getattr(e, "elements", [0]))
+        ids = b.ids[bad[:3]]
         raise NegativeJacobianFailure(
             f"negative jacobian in element {', '.join(str(int(i)) for i in ids)} "
-            f"(domain {b.name})") from None
+            f"(domain {b.name})", count=len(bad)) from None
     return BlockResult(r.fe, r.Ke if stiffness else None, r.sigma)
 
 

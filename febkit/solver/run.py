@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..febio.errors import FebError
-from ..febio.logfile import DataRecord, fmt9
+from ..febio.logfile import DataRecord
 from ..model import Property, Value
 from ..results.results import Results, State
 from .nonlinear import SolverSettings, solve_step
@@ -34,17 +34,22 @@ class MainLog:
             self.f.write(text)
 
     def reformation(self, n):
-        self.write(f"\nReforming stiffness matrix: reformation #{n}\n\n")
+        # no blank line before: FEBio puts it right after a warning box or an augmentation
+        # report, one blank line after an iteration block, two after the time-step banner
+        self.write(f"Reforming stiffness matrix: reformation #{n}\n\n")
 
     def max_updates(self):
-        self.write(" " + "*" * 73 + "\n *" + " WARNING".center(71) + "*\n"
-                   " * Max nr of iterations reached." + " " * 41 + "*\n"
-                   " * Stiffness matrix will now be reformed." + " " * 32 + "*\n "
-                   + "*" * 73 + "\n")
+        self.box("WARNING", ["Max nr of iterations reached.",
+                             "Stiffness matrix will now be reformed."])
+
+    def iteration_start(self, n):
+        """The iteration's number, printed before it is solved (so a failure inside it, e.g. a
+        negative Jacobian in its line search, follows the number as in FEBio's logs)."""
+        self.write(f" {n}\n")
 
     def iteration(self, rec):
         Ri, R, Rr, Ei, Ec, Er, Ui, Uc, Ur = rec.norms
-        self.write(f" {rec.iteration}\n Nonlinear solution status: time= {fmt9(self.t)}\n"
+        self.write(f" Nonlinear solution status: time= {self.t:g}\n"
                    f"\tstiffness updates             = {rec.stiffness_updates}\n"
                    f"\tright hand side evaluations   = {rec.rhs_evals}\n"
                    f"\tstiffness matrix reformations = {rec.reformations}\n"
@@ -52,12 +57,12 @@ class MainLog:
                    "\tconvergence norms :     INITIAL         CURRENT         REQUIRED\n"
                    f"\t   residual            {Ri:e}    {R:e}    {Rr:e} \n"
                    f"\t   energy              {Ei:e}    {Ec:e}    {Er:e} \n"
-                   f"\t   displacement        {Ui:e}    {Uc:e}    {Ur:e} \n\n")
+                   f"\t   displacement        {Ui:e}    {Uc:e}    {Ur:e} \n")
 
     def augmentation(self, n, blocks):
         """FEBio's report of augmentation n of the time step: per interface (number, rows of
         (label, current, required or None))."""
-        out = [f"........................ augmentation # {n}\n"]
+        out = [f"\n........................ augmentation # {n}\n"]
         for k, rows in blocks:
             out.append(f" sliding interface # {k}\n                        CURRENT        REQUIRED\n")
             for label, cur, req in rows:
@@ -65,9 +70,47 @@ class MainLog:
                 out.append(f"    {label} : {cur:15e}{tail}\n")
         self.write("".join(out))
 
-    def retry(self, reason, t, n):
-        self.write(f"\n ***  {reason}\n Retrying time step. Retry attempt {n} of max allowed "
-                   f"retries, new time: {fmt9(t)}\n")
+    def step_information(self, time_steps, iterations, rhs_evals, reformations):
+        """FEBio's totals at the end of an analysis step (one linear solve per iteration)."""
+        avg = iterations / time_steps if time_steps else 0.0
+        self.write("\n\n N O N L I N E A R   I T E R A T I O N   I N F O R M A T I O N\n\n"
+                   f"\tNumber of time steps completed .................... : {time_steps}\n\n"
+                   f"\tTotal number of equilibrium iterations ............ : {iterations}\n\n"
+                   f"\tAverage number of equilibrium iterations .......... : {avg:g}\n\n"
+                   f"\tTotal number of right hand evaluations ............ : {rhs_evals}\n\n"
+                   f"\tTotal number of stiffness reformations ............ : {reformations}\n\n"
+                   "\n L I N E A R   S O L V E R   S T A T S\n\n"
+                   f"\tTotal calls to linear solver ........ : {iterations}\n\n"
+                   "\tAvg iterations per solve ............ : 1\n\n")
+
+    def warning(self, lines):
+        self.box("WARNING", lines)
+
+    def box(self, kind, lines):
+        """FEBio's framed WARNING / ERROR message (kind None: a plain framed note)."""
+        head = ""
+        if kind:
+            head = " *" + (" " * ((71 - len(kind)) // 2 - 1) + kind).ljust(71) + "*\n"
+        self.write("\n " + "*" * 73 + "\n" + head
+                   + "".join(f" * {t.ljust(70)}*\n" for t in lines) + " " + "*" * 73 + "\n")
+
+    def retry(self, exc, t, n, nmax, dt_new):
+        """A failed increment at time t and its retry n of nmax with step dt_new, in FEBio's
+        words (a negative Jacobian as its count of elements)."""
+        from .problem import NegativeJacobianFailure
+        if isinstance(exc, NegativeJacobianFailure):
+            c = exc.count
+            self.box("ERROR", ["Negative jacobian detected." if c == 1
+                               else f"{c} negative jacobians detected."])
+        else:
+            self.box("ERROR", [exc.reason[:70]])
+        self.write(f"\n\n------- failed to converge at time : {t:g}\n\n"
+                   f"Retrying time step. Retry attempt {n} of max {nmax}\n\n")
+        self.stepper([f"AUTO STEPPER: retry step, dt = {dt_new:g}"])
+
+    def stepper(self, lines):
+        """The time stepper's messages after an increment (step size changes, must points)."""
+        self.write("".join(f"\n{t}\n" for t in lines) + "\n")
 
     def close(self):
         if self.f:
@@ -140,7 +183,7 @@ class _Driver:
 
     def solve_increment(self, t, dt):
         self.log.t = t
-        self.log.write(f"\n===== beginning time step {self.step_counter + 1} : {fmt9(t)} =====\n")
+        self.log.write(f"\n===== beginning time step {self.step_counter + 1} : {t:g} =====\n\n\n")
         system = MechanicsSystem(self.p, self.bcs, self.cache, t, self.settings.symmetric)
         system.log = self.log
         stats = solve_step(system, self.settings, self.log)
@@ -218,6 +261,9 @@ def solve(model, log=None, data_dir=None, linear_solver="auto", progress=False,
     snapshot(0, 0, 0, 0.0, np.zeros_like(problem.u))
     t = 0.0
     gstep = 0
+    nsteps = 0
+    from .linear import make_linear_solver
+    backend = make_linear_solver(problem.linear_solver_name).name
     try:
         for k, step in enumerate(model.analysis_steps(), start=1):
             ctl = step.control if step.control is not None else model.control
@@ -230,6 +276,8 @@ def solve(model, log=None, data_dir=None, linear_solver="auto", progress=False,
             bcs = step_bcs(problem, comps, t_start=t, t_end=t_end)
             drv = _Driver(problem, bcs, settings, mlog)
             drv.step_counter = 0
+            mlog.box(None, [f"Selecting linear solver {backend}"])   # (FEBio: every step)
+            step_totals = dict(time_steps=0, iterations=0, rhs_evals=0, reformations=0)
 
             def converged(tn, dt, stats, local):
                 nonlocal gstep
@@ -239,10 +287,14 @@ def solve(model, log=None, data_dir=None, linear_solver="auto", progress=False,
                 res.iterations += stats.iterations
                 res.rhs_evals += stats.rhs_evals
                 res.reformations += stats.reformations
+                step_totals["time_steps"] += 1
+                step_totals["iterations"] += stats.iterations
+                step_totals["rhs_evals"] += stats.rhs_evals
+                step_totals["reformations"] += stats.reformations
                 problem.t = tn
                 mlog.write(f"\nconvergence summary\n    number of iterations   : {stats.iterations}\n"
-                           f"    number of reformations : {stats.reformations}\n\n"
-                           f"------- converged at time : {fmt9(tn)}\n\n")
+                           f"    number of reformations : {stats.nref}\n\n"
+                           f"------- converged at time : {tn:g}\n\n")
                 reac = drv.last_system.reactions
                 snapshot(gstep, local, k, tn, reac, stats.iterations)
                 if progress:
@@ -250,22 +302,35 @@ def solve(model, log=None, data_dir=None, linear_solver="auto", progress=False,
                           f"{stats.reformations} reformations", file=sys.stderr)
 
             t = run_analysis_step(drv, ts, t, converged, mlog)
+            mlog.step_information(**step_totals)
+            nsteps = k
     except RunFailed as e:
         res.termination = "error"
         res.error = f"{e.reason} at time {e.time:.6g} (analysis step {k})"
     res.wall_time = _time.perf_counter() - t0
-    _write_summary(mlog, res)
+    _write_summary(mlog, res, nsteps)
     mlog.close()
     return res
 
 
-def _write_summary(mlog, res):
-    mlog.write("\n\n N O N L I N E A R   I T E R A T I O N   I N F O R M A T I O N\n\n"
-               f"\tNumber of time steps completed .................... : {res.time_steps}\n\n"
-               f"\tTotal number of equilibrium iterations ............ : {res.iterations}\n\n"
-               f"\tTotal number of right hand evaluations ............ : {res.rhs_evals}\n\n"
-               f"\tTotal number of stiffness reformations ............ : {res.reformations}\n\n"
-               f" Elapsed time : {res.wall_time:.3f} s\n\n")
+def _hms(seconds: float) -> str:
+    s = int(seconds)
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
+
+
+def _write_summary(mlog, res, nsteps):
+    """The end of FEBio's log: the run's totals (after more than one analysis step), elapsed
+    time, and the termination banner (with the reason of an error)."""
+    if nsteps > 1:
+        mlog.write("\n\n N O N L I N E A R   I T E R A T I O N   S U M M A R Y\n\n"
+                   f"\tNumber of time steps completed .................... : {res.time_steps}\n\n"
+                   f"\tTotal number of equilibrium iterations ............ : {res.iterations}\n\n"
+                   f"\tTotal number of right hand evaluations ............ : {res.rhs_evals}\n\n"
+                   f"\tTotal number of stiffness reformations ............ : {res.reformations}\n\n")
+    mlog.write(f"\n Elapsed time : {_hms(res.wall_time)}\n\n"
+               " T I M I N G   I N F O R M A T I O N\n\n"
+               f"\tSolve time ...................... : {_hms(res.wall_time)} "
+               f"({res.wall_time:g} sec)\n\n")
     if res.termination == "normal":
         mlog.write("\n N O R M A L   T E R M I N A T I O N\n\n")
     else:

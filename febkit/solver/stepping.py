@@ -64,6 +64,9 @@ def run_analysis_step(problem, ts: TimeStepperSettings, t_start: float, on_conve
             must = must[must > t_start + t_end * 1e-12]
             dtmax = float(ts.dtmax_curve(t_start))
         dt = _clamp(dt, ts.dtmin, dtmax)
+        if log and dt != ts.step_size:      # (kb11's second step: step_size 0.1, dtmax 0.05)
+            log.stepper([f"AUTO STEPPER: {'in' if dt > ts.step_size else 'de'}creasing time "
+                         f"step, dt = {dt:g}"])
     dtp = dt                   # previous unclipped step size
     t = t_start
     local = 0
@@ -85,6 +88,7 @@ def run_analysis_step(problem, ts: TimeStepperSettings, t_start: float, on_conve
                 if not ts.auto or retries >= ts.max_retries:
                     raise RunFailed(e.reason, t + dt_try) from None
                 retries += 1
+                dt_old = dt_try
                 if ts.aggressiveness == 0:
                     if ddt is None:
                         ddt = dt_try / (ts.max_retries + 1)
@@ -92,7 +96,7 @@ def run_analysis_step(problem, ts: TimeStepperSettings, t_start: float, on_conve
                 else:
                     dt_try = dt_try * ts.cutback
                 if log:
-                    log.retry(e.reason, t + dt_try, retries)
+                    log.retry(e, t + dt_old, retries, ts.max_retries, dt_try)
                 if ts.dtmin > 0 and dt_try < ts.dtmin * (1 - 1e-12):
                     raise RunFailed(f"{e.reason}; time step below dtmin", t) from None
         t += dt_try
@@ -104,12 +108,22 @@ def run_analysis_step(problem, ts: TimeStepperSettings, t_start: float, on_conve
             dtmax = float(ts.dtmax_curve(t)) if ts.dtmax_curve is not None else ts.dtmax
             dtp = _next_dt(dtp, stats.iterations, ts, dtmax)
             dt = dtp
+            msgs = []
+            if dtp != dt_try:
+                msgs.append(f"AUTO STEPPER: {'in' if dtp > dt_try else 'de'}creasing time step, "
+                            f"dt = {dtp:g}")
             if len(must):
                 dt = _clip_to_must(t, dt, must, eps)
+                if dt != dtp:
+                    msgs.append(f"MUST POINT CONTROLLER: adjusting time step. dt = {dt:g}")
         else:
             dt = ts.step_size
         if t + dt > t_end - t_end * 1e-7 and t < t_end:
+            if ts.auto and t + dt > t_end:      # the end is a must point (FEBio: if overshot)
+                msgs.append(f"MUST POINT CONTROLLER: adjusting time step. dt = {t_end - t:g}")
             dt = t_end - t
+        if ts.auto and log and msgs and t_end - t > t_end * 1e-7:   # none after the last
+            log.stepper(msgs)
     return t
 
 
