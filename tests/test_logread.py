@@ -157,3 +157,31 @@ def test_febkit_log_time_stepper_messages_are_febio_s(name, tmp_path):
     ours = _log_events(tmp_path / f"{name}.log")
     ref = _log_events(REF / "results" / name / "febio.log.gz")
     assert ours == ref
+
+
+@needs_ref
+def test_febkit_log_totals_per_analysis_step(tmp_path):
+    """Per analysis step FEBio's totals block (with the average), after several steps the
+    run's summary, and the time in the linear solver (measured, within the solve time);
+    kb10 has two analysis steps."""
+    import re
+
+    import febkit
+    res = febkit.solve(REF / "inputs" / "kb10.feb", log=tmp_path / "m.log")
+    text = (tmp_path / "m.log").read_text()
+    blocks = re.findall(r"Number of time steps completed \.+ : (\d+)\n\n"
+                        r"\tTotal number of equilibrium iterations \.+ : (\d+)\n\n"
+                        r"\tAverage number of equilibrium iterations \.+ : (\S+)\n", text)
+    assert len(blocks) == 2
+    assert sum(int(b[0]) for b in blocks) == res.time_steps
+    assert sum(int(b[1]) for b in blocks) == res.iterations
+    for n, it, avg in blocks:
+        assert float(avg) == pytest.approx(int(it) / int(n), rel=1e-5)
+    assert "N O N L I N E A R   I T E R A T I O N   S U M M A R Y" in text
+    assert text.count("Selecting linear solver") == 2
+    lin = float(re.search(r"time in linear solver \.+ : \S+ \((\S+) sec\)", text).group(1))
+    tot = float(re.search(r"Solve time \.+ : \S+ \((\S+) sec\)", text).group(1))
+    assert 0 < lin < tot
+    log = read_log(tmp_path / "m.log")
+    assert log.totals["time_steps"] == res.time_steps
+    assert log.totals["equilibrium_iterations"] == res.iterations

@@ -96,6 +96,8 @@ class Problem:
         self.u = np.zeros((self.nn, 3))
         self.curves = Curves(model)
         self.linear_solver_name = linear_solver
+        #: wall time spent factoring and solving (seconds; FEBio's "Time in linear solver")
+        self.linear_solver_time = 0.0
         self._check_supported()
         self.bodies, self.element_node_body, self.material_body = build_rigid_bodies(model, self.X)
         # body-frame offsets of nodes that move with a body (rigid elements: X − r0)

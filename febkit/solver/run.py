@@ -308,7 +308,7 @@ def solve(model, log=None, data_dir=None, linear_solver="auto", progress=False,
         res.termination = "error"
         res.error = f"{e.reason} at time {e.time:.6g} (analysis step {k})"
     res.wall_time = _time.perf_counter() - t0
-    _write_summary(mlog, res, nsteps)
+    _write_summary(mlog, res, nsteps, problem.linear_solver_time)
     mlog.close()
     return res
 
@@ -318,19 +318,22 @@ def _hms(seconds: float) -> str:
     return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
 
 
-def _write_summary(mlog, res, nsteps):
-    """The end of FEBio's log: the run's totals (after more than one analysis step), elapsed
-    time, and the termination banner (with the reason of an error)."""
+def _write_summary(mlog, res, nsteps, t_linear=0.0):
+    """The end of FEBio's log: the run's totals (after more than one analysis step), the
+    time in the linear solver, elapsed time, and the termination banner (with the reason of
+    an error)."""
     if nsteps > 1:
         mlog.write("\n\n N O N L I N E A R   I T E R A T I O N   S U M M A R Y\n\n"
                    f"\tNumber of time steps completed .................... : {res.time_steps}\n\n"
                    f"\tTotal number of equilibrium iterations ............ : {res.iterations}\n\n"
                    f"\tTotal number of right hand evaluations ............ : {res.rhs_evals}\n\n"
                    f"\tTotal number of stiffness reformations ............ : {res.reformations}\n\n")
-    mlog.write(f"\n Elapsed time : {_hms(res.wall_time)}\n\n"
+    mlog.write(f"\tTime in linear solver: {_hms(t_linear)}\n\n"
+               f"\n Elapsed time : {_hms(res.wall_time)}\n\n"
                " T I M I N G   I N F O R M A T I O N\n\n"
                f"\tSolve time ...................... : {_hms(res.wall_time)} "
-               f"({res.wall_time:g} sec)\n\n")
+               f"({res.wall_time:g} sec)\n\n"
+               f"\t   time in linear solver ........ : {_hms(t_linear)} ({t_linear:g} sec)\n\n")
     if res.termination == "normal":
         mlog.write("\n N O R M A L   T E R M I N A T I O N\n\n")
     else:

@@ -9,6 +9,8 @@ the previous iteration (semantics §4.4).
 """
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from ..mechanics.loads import body_force, facet_dofs, pressure_force
@@ -295,10 +297,13 @@ class MechanicsSystem:
         for k, (((Kb, rows), _), s) in enumerate(zip(blocks, sym)):
             pattern.assemble_matrix(k, symmetric_storage(Kb, s, solver_sym), out=data, rows=rows)
         K = pattern.csr(data)
+        t0 = time.perf_counter()
         try:
             self.cache["solver"].factor(K)
         except Exception as e:   # a factorisation failure ends the increment
             raise StepFailed(f"linear solver failed: {e}") from None
+        finally:
+            self.p.linear_solver_time += time.perf_counter() - t0
         dg = self._prescribed_increment()
         Fd = np.zeros(self.ng)
         if np.any(dg != 0):
@@ -328,11 +333,17 @@ class MechanicsSystem:
         return dg
 
     def solve(self, b):
-        return self.cache["solver"].solve(b)
+        t0 = time.perf_counter()
+        x = self.cache["solver"].solve(b)
+        self.p.linear_solver_time += time.perf_counter() - t0
+        return x
 
     def solve_transpose(self, b):
         """Kᵀ x = b with the current factorisation (Broyden's updates need it)."""
-        return self.cache["solver"].solve_transpose(b)
+        t0 = time.perf_counter()
+        x = self.cache["solver"].solve_transpose(b)
+        self.p.linear_solver_time += time.perf_counter() - t0
+        return x
 
     #: where augmentation reports go (an object with ``augmentation(n, blocks)``, the main log)
     log = None
