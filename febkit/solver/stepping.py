@@ -104,11 +104,11 @@ def run_analysis_step(problem, ts: TimeStepperSettings, t_start: float, on_conve
         on_converged(t, dt_try, stats, local)
         if retries:
             dtp = dt_try
+        msgs = []                  # the stepper's messages for the log, as FEBio prints them
         if ts.auto:
             dtmax = float(ts.dtmax_curve(t)) if ts.dtmax_curve is not None else ts.dtmax
             dtp = _next_dt(dtp, stats.iterations, ts, dtmax)
             dt = dtp
-            msgs = []
             if dtp != dt_try:
                 msgs.append(f"AUTO STEPPER: {'in' if dtp > dt_try else 'de'}creasing time step, "
                             f"dt = {dtp:g}")
@@ -122,7 +122,7 @@ def run_analysis_step(problem, ts: TimeStepperSettings, t_start: float, on_conve
             if ts.auto and t + dt > t_end:      # the end is a must point (FEBio: if overshot)
                 msgs.append(f"MUST POINT CONTROLLER: adjusting time step. dt = {t_end - t:g}")
             dt = t_end - t
-        if ts.auto and log and msgs and t_end - t > t_end * 1e-7:   # none after the last
+        if log and msgs and t_end - t > t_end * 1e-7:       # none after the last increment
             log.stepper(msgs)
     return t
 

@@ -297,13 +297,10 @@ class MechanicsSystem:
         for k, (((Kb, rows), _), s) in enumerate(zip(blocks, sym)):
             pattern.assemble_matrix(k, symmetric_storage(Kb, s, solver_sym), out=data, rows=rows)
         K = pattern.csr(data)
-        t0 = time.perf_counter()
         try:
-            self.cache["solver"].factor(K)
+            self._linear("factor", K)
         except Exception as e:   # a factorisation failure ends the increment
             raise StepFailed(f"linear solver failed: {e}") from None
-        finally:
-            self.p.linear_solver_time += time.perf_counter() - t0
         dg = self._prescribed_increment()
         Fd = np.zeros(self.ng)
         if np.any(dg != 0):
@@ -332,18 +329,21 @@ class MechanicsSystem:
             dg[3 * self.nn + 6 * bi + 3:3 * self.nn + 6 * bi + 6] = quat_to_rotvec(quat_mul(qt, qinv))
         return dg
 
-    def solve(self, b):
+    def _linear(self, method, arg):
+        """Call the linear solver's ``method``, adding its wall time to the problem's
+        ``linear_solver_time`` (the log's "Time in linear solver")."""
         t0 = time.perf_counter()
-        x = self.cache["solver"].solve(b)
-        self.p.linear_solver_time += time.perf_counter() - t0
-        return x
+        try:
+            return getattr(self.cache["solver"], method)(arg)
+        finally:
+            self.p.linear_solver_time += time.perf_counter() - t0
+
+    def solve(self, b):
+        return self._linear("solve", b)
 
     def solve_transpose(self, b):
         """Kᵀ x = b with the current factorisation (Broyden's updates need it)."""
-        t0 = time.perf_counter()
-        x = self.cache["solver"].solve_transpose(b)
-        self.p.linear_solver_time += time.perf_counter() - t0
-        return x
+        return self._linear("solve_transpose", b)
 
     #: where augmentation reports go (an object with ``augmentation(n, blocks)``, the main log)
     log = None
