@@ -70,11 +70,15 @@ class _RecordingProblem(run.Problem):
         _RecordingProblem.last = self
 
 
-def solve(ctype, drag, **over):
-    """Solve the block on the flat → (Results, info, the contact interface)."""
+def solve(ctype, drag, exact_projection=True, **over):
+    """Solve the block on the flat → (Results, info, the contact interface). Node-on-facet
+    with the exact closest point unless ``exact_projection`` is False (FEBio's lagged
+    re-projection: the friction laws then hold to its ~1e-5 lag in ρ)."""
+    from febkit.mechanics.contact.node_on_facet import SlidingNodeOnFacet
     text, info = block_on_flat(ctype, drag, {**(N2F if "node" in ctype else SE), **over})
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(run, "Problem", _RecordingProblem)
+        mp.setattr(SlidingNodeOnFacet, "lagged_projection", not exact_projection)
         res = febkit.solve(FebDocument.from_bytes(text.encode(), "fric.feb").to_model())
     assert res.termination == "normal", res.error
     return res, info, _RecordingProblem.last.active_contacts[0]
@@ -98,6 +102,42 @@ def test_node_on_facet_sliding_force_is_mu_times_normal_force():
     assert abs(F[1]) < 1e-9 * abs(F[2])
     p = ci.passes[0]
     assert p.fric.slip[p.tn > 0].all()
+
+
+def test_node_on_facet_sliding_with_febio_s_lagged_projection():
+    """FEBio's lagged re-projection of paired nodes (opt-in): sliding still carries μ times
+    the normal force, to the lag's size (2e-9 here)."""
+    res, _, ci = solve("sliding-node-on-facet", drag=0.3, exact_projection=False)
+    exact, _, _ = solve("sliding-node-on-facet", drag=0.3)
+    assert res.iterations > exact.iterations          # the lag slows Newton (21 vs 18)
+    F = forces(res.final)
+    assert F[0] < 0 and abs(F[0]) == pytest.approx(MU * abs(F[2]), rel=1e-8)
+    p = ci.passes[0]
+    assert p.fric.slip[p.tn > 0].all()
+
+
+def test_warm_projection_lags_like_febio_s():
+    """Newton from the previous ρ stops without applying a correction below |Δρ|² = 1e-10:
+    a node moving less than that relative to its facet keeps ρ exactly, a larger move ends
+    within the lag (1e-5) of the exact closest point; triangles are exact."""
+    from febkit.mechanics.contact import geometry as G
+    from febkit.mechanics.contact.node_on_facet import warm_projection
+    quad = np.array([[[0, 0, 0], [1, 0, 0.1], [1.1, 1, 0], [0, 1, -0.1]]], dtype=float)
+    rs0 = np.array([[0.2, -0.3]])
+    y0 = G.surface_point(quad, G.shape(rs0, np.array([False]))[0])
+    x = y0 + np.array([[0.0, 0.0, 0.05]])
+    exact, _ = G.closest_point(x, quad, np.array([False]))
+    start = warm_projection(x, quad, np.array([False]), exact)
+    assert np.array_equal(start, exact)                      # converged: ρ is kept as it is
+    small = warm_projection(x + [[2e-6, 0, 0]], quad, np.array([False]), exact)
+    assert np.array_equal(small, exact)                      # moved < the lag: not re-projected
+    big = warm_projection(x + [[0.3, 0.2, 0]], quad, np.array([False]), rs0)
+    ref, _ = G.closest_point(x + [[0.3, 0.2, 0]], quad, np.array([False]))
+    assert np.abs(big - ref).max() < 1e-5 and not np.array_equal(big, rs0)
+    tri = np.array([[[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 1, 0]]], dtype=float)
+    xt = np.array([[0.2, 0.3, 0.1]])
+    assert np.allclose(warm_projection(xt, tri, np.array([True]), np.zeros((1, 2))),
+                       G.closest_point(xt, tri, np.array([True]))[0], atol=1e-14)
 
 
 def test_sliding_elastic_slipping_tractions_lie_on_the_cone():
@@ -247,6 +287,7 @@ def _fd_check(ctype, params, shift):
     X, blocks, prim, sec = two_blocks(pen=0.02)
     comp, model, prob = make_setup(X, blocks, prim, sec, ctype, params)
     ci = make_contact(comp, model, prob)
+    ci.lagged_projection = False        # node-on-facet: differences need the exact point
     up = np.unique(blocks[1][1])
     ci.begin_increment(X, 0.0)
     ci.update(X, 0)

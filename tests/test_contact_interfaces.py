@@ -29,6 +29,9 @@ def build(ctype, params, pen=0.02, shift=(0.13, 0.07), tri=False, **kw):
 
 
 def fd_stiffness(ci, x, h=1e-7):
+    # node-on-facet: the exact closest point (FEBio's lagged re-projection holds ρ while a
+    # node moves less than ~1e-5 relative to its facet, so differences of 1e-7 see no change)
+    ci.lagged_projection = False
     ci.update(x, 0)
     f, K = assemble(ci, x)
     dofs = np.unique(np.concatenate([b[b >= 0] for b in ci.dof_blocks()]))

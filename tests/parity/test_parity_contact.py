@@ -21,7 +21,10 @@ FRICTION_OFF = {
             "Newton iterations converge linearly (step 23: R·R 7.4e-16, 4.3e-16 where "
             "febkit's fall quadratically to 2.4e-17, 1.3e-24) and need 7-17 iterations per "
             "step where febkit needs 3-6; no friction point is within 2e-3 of the slip "
-            "threshold there. Within the 20 % on an earlier machine, so round-off moves it",
+            "threshold there. Within the 20 % on an earlier machine, so round-off moves it. "
+            "Cause found: FEBio's re-projection of a paired node lags (Newton stops without "
+            "applying a correction below |Δρ|² = 1e-10); with that (opt-in "
+            "lagged_projection) co16 makes 440 iterations and passes, co15 matches to 1e-12",
     "co20": "stresses 3.8e-3 off (displacements 1.9e-4; node-on-facet augmented Lagrangian "
             "two-pass friction, 53 vs 52 steps, 583 vs 569 iterations)",
     "co21": "1.5e-2 of max |u| (node-on-facet augmented Lagrangian two-pass friction: the "
@@ -72,3 +75,21 @@ def test_contact_matches_febio(name):
     if c.results.states[-1].rigid:
         dpos, dF, _ = compare_rigid(name, SHARED, c.results)
         assert dF <= 1e-3, f"rigid reactions off by {dF:.3g} of max |F|"
+
+
+@needs_shared
+@pytest.mark.parametrize("name", ["co16", pytest.param("co15", marks=pytest.mark.slow)])
+def test_node_on_facet_with_febio_s_lagged_projection(name, monkeypatch):
+    """The opt-in lagged re-projection (SlidingNodeOnFacet.lagged_projection): co15 follows
+    FEBio to 1e-12 (8e-9 with the exact closest point), co16 stalls where FEBio's Newton
+    does and meets the iteration tolerance (440 vs FEBio's 516; 396 with the exact point)."""
+    from febkit.mechanics.contact.node_on_facet import SlidingNodeOnFacet
+    monkeypatch.setattr(SlidingNodeOnFacet, "lagged_projection", True)
+    c = compare(name, SHARED)
+    assert c.termination == "normal", c.error
+    assert c.steps == c.steps_ref
+    if name == "co15":
+        assert c.du_rel <= 1e-11 and c.ds_rel <= 1e-11 and c.iters == c.iters_ref
+    else:
+        assert c.du_rel <= 1e-3 and c.ds_rel <= 1e-3
+        assert abs(c.iters - c.iters_ref) <= 0.2 * c.iters_ref, (c.iters, c.iters_ref)

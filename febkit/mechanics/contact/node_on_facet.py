@@ -63,7 +63,61 @@ from .friction import (
 )
 from .search import FacetCloud, closest_point_search
 
-__all__ = ["SlidingNodeOnFacet"]
+__all__ = ["SlidingNodeOnFacet", "warm_projection"]
+
+
+def warm_projection(x, xf, is_tri, rs0, tol2: float = 1e-10, nmax: int = 50):
+    """Closest-point projection of x onto quad facets by Newton from the previous ρ (``rs0``),
+    FEBio's re-projection of a paired node onto its facet (``FESurface::ProjectToSurface``,
+    ``project2quad``): the iteration stops as soon as a Newton correction Δρ has
+    |Δρ|² < ``tol2`` (1e-10), *without applying that correction*, so ρ lags the exact
+    projection by up to 1e-5 and does not move at all while the node moves less than that
+    relative to the facet. Triangles are projected exactly (FEBio: a direct formula), as are
+    points where the iteration does not converge in ``nmax`` + 1 corrections (FEBio restarts
+    those incrementally from the centre).
+
+    With friction this is what FEBio's Newton iterations see: a frictional force that does not
+    follow the last small tangential corrections, so the residual stalls at a floor. co16
+    (compressed block, nodes in stick, symmetric to round-off): the round-off asymmetry then
+    grows ~25× per time step from step 17 on (R·R floor of iteration 3: 1.7e-22, 8.5e-20,
+    6.4e-17 at steps 21–23, FEBio 8.1e-22, 5.3e-19, 7.4e-16; the exact values follow the
+    round-off seed: a 1e-16 shift of one node moves them by up to 10×), and in the sliding
+    phase Newton stagnates as FEBio's does (step 26). co15 (frictionless) follows FEBio to
+    9e-13 instead of 8e-9 with it.
+    """
+    x = np.asarray(x, dtype=float)
+    is_tri = np.broadcast_to(np.asarray(is_tri, dtype=bool), (len(x),))
+    rs = np.array(rs0, dtype=float, copy=True)
+    done = np.zeros(len(x), dtype=bool)
+    act = np.nonzero(~is_tri)[0]
+    for n in range(nmax + 2):
+        if len(act) == 0:
+            break
+        xa, fa, ra = x[act], xf[act], rs[act]
+        N, dN, d2N = G.shape(ra, False)
+        y = G.surface_point(fa, N)
+        tau = G.tangents(fa, dN)
+        d = xa - y
+        F = np.einsum("mai,mi->ma", tau, d)                     # (x − y)·y,α
+        c = np.einsum("mi,mi->m", d, np.einsum("mb,mbi->mi", d2N, fa))  # (x − y)·y,rs
+        A = np.einsum("mai,mbi->mab", tau, tau)
+        A[:, 0, 1] -= c
+        A[:, 1, 0] -= c
+        det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]
+        det = np.where(det != 0, det, np.inf)
+        du = np.stack([A[:, 1, 1] * F[:, 0] - A[:, 0, 1] * F[:, 1],
+                       A[:, 0, 0] * F[:, 1] - A[:, 1, 0] * F[:, 0]], axis=1) / det[:, None]
+        conv = np.einsum("ma,ma->m", du, du) < tol2
+        done[act[conv]] = True
+        go = ~conv
+        if n > nmax:
+            break
+        rs[act[go]] = ra[go] + du[go]
+        act = act[go]
+    redo = np.nonzero(~done)[0]                                   # triangles, not converged
+    if len(redo):
+        rs[redo], _ = G.closest_point(x[redo], xf[redo], is_tri[redo])
+    return rs
 
 
 class SlidingNodeOnFacet(ClosestPointInterface):
@@ -78,6 +132,14 @@ class SlidingNodeOnFacet(ClosestPointInterface):
         "search_tol": 0.01, "ktmult": 0.0, "knmult": 1.0, "node_reloc": 0, "seg_up": 0,
         "search_radius": 0.0, "update_penalty": 0,
     }
+
+    #: FEBio's lagged re-projection of paired nodes (:func:`warm_projection`), opt-in: co15
+    #: then follows FEBio to 9e-13 instead of 8e-9 and co16's Newton stalls where FEBio's does
+    #: (440 instead of 396 iterations, FEBio 516), but a block stuck on a flat under a tiny
+    #: drag (tests/test_contact_friction.py, drag 0.002) no longer converges (max_refs at
+    #: t = 0.5; 44 iterations with the exact point) — whether FEBio fails there too is not
+    #: known here. False (default): the exact closest point, whose residual is smooth
+    lagged_projection = False
 
     #: a gap within this fraction of the secondary facet's size is round-off: the node touches
     touch_tol = 1e-12
@@ -167,15 +229,30 @@ class SlidingNodeOnFacet(ClosestPointInterface):
         R = self.search_radius
         old = p.facet.copy()
         idx = np.nonzero(old >= 0)[0]
-        facet, rs, dist = closest_point_search(xp, cloud, self.search_tol, pairs=(idx, old[idx]))
+        if not self.lagged_projection:
+            facet, rs, dist = closest_point_search(xp, cloud, self.search_tol,
+                                                   pairs=(idx, old[idx]))
+            rs[idx[facet[idx] < 0]] = G.closest_point(
+                xp[idx[facet[idx] < 0]], cloud.xf[old[idx[facet[idx] < 0]]],
+                cloud.is_tri[old[idx[facet[idx] < 0]]])[0]
+        else:
+            facet = np.full(p.m, -1, dtype=np.int64)
+            rs = np.zeros((p.m, 2))
+            dist = np.full(p.m, np.inf)
+        if self.lagged_projection and len(idx):  # FEBio's re-projection from the last ρ
+            f = old[idx]
+            tri = cloud.is_tri[f]
+            prs = warm_projection(xp[idx], cloud.xf[f], tri, p.rs[idx])
+            y = G.surface_point(cloud.xf[f], G.shape(prs, tri)[0])
+            rs[idx] = prs
+            dist[idx] = np.linalg.norm(xp[idx] - y, axis=-1)
+            facet[idx] = np.where(G.inside(prs, tri, self.search_tol), f, -1)
         lost = np.nonzero((facet < 0) & (old >= 0))[0]
         if not research:
             if len(lost):                       # kept on the extended patch of its facet
                 f = old[lost]
-                tri = cloud.is_tri[f]
-                prs, _ = G.closest_point(xp[lost], cloud.xf[f], tri)
-                y = G.surface_point(cloud.xf[f], G.shape(prs, tri)[0])
-                facet[lost], rs[lost] = f, prs
+                y = G.surface_point(cloud.xf[f], G.shape(rs[lost], cloud.is_tri[f])[0])
+                facet[lost] = f
                 dist[lost] = np.linalg.norm(xp[lost] - y, axis=-1)
         else:
             redo = np.nonzero(facet < 0)[0]
