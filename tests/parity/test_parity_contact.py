@@ -29,8 +29,6 @@ FRICTION_OFF = {
             "two-pass friction, 53 vs 52 steps, 583 vs 569 iterations)",
     "co21": "1.5e-2 of max |u| (node-on-facet augmented Lagrangian two-pass friction: the "
             "auto time steps drift from FEBio's once the cylinder slides, 55 vs 54 steps)",
-    "co47": "stresses 1.1e-3 (displacements 9.3e-5; sliding-elastic two-pass friction: the "
-            "first 6 iterates equal FEBio's to 7 digits, 51 vs 50 steps, 261 vs 243 iterations)",
     "co48": "4.0e-3 of max |u|, 450 vs 540 iterations (sliding-elastic augmented Lagrangian "
             "two-pass friction: fewer augmentations than FEBio while pressing)",
 }
