@@ -102,6 +102,9 @@ def test_diverging_load_keeps_converged_steps(tmp_path):
     assert res.states[-1].time == pytest.approx(0.1 * res.time_steps)
     text_log = log.read_text()
     assert "E R R O R   T E R M I N A T I O N" in text_log
+    # FEBio's report of the failed increment: its error box, then where it failed
+    assert (" * Negative jacobian detected." + " " * 43 + "*\n") in text_log
+    assert "\n------- failed to converge at time : 0.9\n" in text_log
 
 
 def test_cli_solve_failure_is_one_line(tmp_path, capsys):
@@ -142,7 +145,9 @@ def test_divergence_after_all_retries_with_auto_time_stepper(tmp_path):
     assert res.error.startswith("negative jacobian in element 1")
     # the last increment was retried max_retries = 3 times before the run stopped
     tail = log.read_text().split("------- converged at time")[-1]
-    assert tail.count("Retrying time step") == 3 and "Retry attempt 3 of" in tail
+    assert tail.count("Retrying time step") == 3 and "Retry attempt 3 of max 3" in tail
+    assert tail.count("------- failed to converge at time") == 4      # and the last attempt
+    assert tail.count("AUTO STEPPER: retry step, dt = ") == 3
     assert "E R R O R   T E R M I N A T I O N" in tail
     assert np.all(np.diff([s.time for s in res.states]) > 0)
     # the converged states are genuinely converged: uniaxial stretch = 1 + u(t)

@@ -94,9 +94,9 @@ class MainLog:
         self.write("\n " + "*" * 73 + "\n" + head
                    + "".join(f" * {t.ljust(70)}*\n" for t in lines) + " " + "*" * 73 + "\n")
 
-    def retry(self, exc, t, n, nmax, dt_new):
-        """A failed increment at time t and its retry n of nmax with step dt_new, in FEBio's
-        words (a negative Jacobian as its count of elements)."""
+    def failed(self, exc, t):
+        """An increment that failed at time t, in FEBio's words (a negative Jacobian as its
+        count of elements)."""
         from .problem import NegativeJacobianFailure
         if isinstance(exc, NegativeJacobianFailure):
             c = exc.count
@@ -104,8 +104,12 @@ class MainLog:
                                else f"{c} negative jacobians detected."])
         else:
             self.box("ERROR", [exc.reason[:70]])
-        self.write(f"\n\n------- failed to converge at time : {t:g}\n\n"
-                   f"Retrying time step. Retry attempt {n} of max {nmax}\n\n")
+        self.write(f"\n\n------- failed to converge at time : {t:g}\n\n")
+
+    def retry(self, exc, t, n, nmax, dt_new):
+        """A failed increment at time t and its retry n of nmax with step dt_new."""
+        self.failed(exc, t)
+        self.write(f"Retrying time step. Retry attempt {n} of max {nmax}\n\n")
         self.stepper([f"AUTO STEPPER: retry step, dt = {dt_new:g}"])
 
     def stepper(self, lines):

@@ -86,6 +86,8 @@ def run_analysis_step(problem, ts: TimeStepperSettings, t_start: float, on_conve
             except StepFailed as e:
                 problem.restore_state(state)
                 if not ts.auto or retries >= ts.max_retries:
+                    if log:
+                        log.failed(e, t + dt_try)
                     raise RunFailed(e.reason, t + dt_try) from None
                 retries += 1
                 dt_old = dt_try
