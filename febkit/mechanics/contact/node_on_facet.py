@@ -229,29 +229,29 @@ class SlidingNodeOnFacet(ClosestPointInterface):
         R = self.search_radius
         old = p.facet.copy()
         idx = np.nonzero(old >= 0)[0]
-        if not self.lagged_projection:
-            facet, rs, dist = closest_point_search(xp, cloud, self.search_tol,
-                                                   pairs=(idx, old[idx]))
-            rs[idx[facet[idx] < 0]] = G.closest_point(
-                xp[idx[facet[idx] < 0]], cloud.xf[old[idx[facet[idx] < 0]]],
-                cloud.is_tri[old[idx[facet[idx] < 0]]])[0]
-        else:
+        if self.lagged_projection:              # FEBio's re-projection from the last ρ
             facet = np.full(p.m, -1, dtype=np.int64)
             rs = np.zeros((p.m, 2))
             dist = np.full(p.m, np.inf)
-        if self.lagged_projection and len(idx):  # FEBio's re-projection from the last ρ
-            f = old[idx]
-            tri = cloud.is_tri[f]
-            prs = warm_projection(xp[idx], cloud.xf[f], tri, p.rs[idx])
-            y = G.surface_point(cloud.xf[f], G.shape(prs, tri)[0])
-            rs[idx] = prs
-            dist[idx] = np.linalg.norm(xp[idx] - y, axis=-1)
-            facet[idx] = np.where(G.inside(prs, tri, self.search_tol), f, -1)
+            if len(idx):
+                f = old[idx]
+                tri = cloud.is_tri[f]
+                prs = warm_projection(xp[idx], cloud.xf[f], tri, p.rs[idx])
+                y = G.surface_point(cloud.xf[f], G.shape(prs, tri)[0])
+                rs[idx] = prs
+                dist[idx] = np.linalg.norm(xp[idx] - y, axis=-1)
+                facet[idx] = np.where(G.inside(prs, tri, self.search_tol), f, -1)
+        else:
+            facet, rs, dist = closest_point_search(xp, cloud, self.search_tol,
+                                                   pairs=(idx, old[idx]))
         lost = np.nonzero((facet < 0) & (old >= 0))[0]
         if not research:
             if len(lost):                       # kept on the extended patch of its facet
                 f = old[lost]
-                y = G.surface_point(cloud.xf[f], G.shape(rs[lost], cloud.is_tri[f])[0])
+                tri = cloud.is_tri[f]
+                if not self.lagged_projection:  # (lagged: rs already holds its projection)
+                    rs[lost] = G.closest_point(xp[lost], cloud.xf[f], tri)[0]
+                y = G.surface_point(cloud.xf[f], G.shape(rs[lost], tri)[0])
                 facet[lost] = f
                 dist[lost] = np.linalg.norm(xp[lost] - y, axis=-1)
         else:
