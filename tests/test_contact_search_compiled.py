@@ -56,12 +56,17 @@ def both(x, nu, cloud_args, **kw):
     ref = S._ray_search_numpy(x, nu, FacetCloud(*cloud_args), **kw)
     fast = S._ray_search_compiled(S._STATE["mod"], x, nu, FacetCloud(*cloud_args),
                                   kw.get("tol", 0.01), kw.get("radius", 1.0),
-                                  kw.get("facing", True), kw.get("pairs"))
+                                  kw.get("facing", True), kw.get("pairs"),
+                                  kw.get("strict", False), kw.get("largest", False))
     return ref, fast
 
 
+#: the search modes: sliding-elastic's (strict intersection, largest gap) and the plain one
+MODES = [dict(), dict(strict=True, largest=True), dict(strict=True), dict(largest=True)]
+
+
 def assert_same(ref, fast, x, nu, cloud_args, tol=0.01, radius=1.0, facing=True,
-                max_ties=0.05):
+                max_ties=0.05, strict=False, largest=False):
     fr, rr, gr = ref
     fc, rc, gc = fast
     assert fc.dtype == np.int64 and rc.shape == rr.shape and gc.shape == gr.shape
@@ -73,23 +78,26 @@ def assert_same(ref, fast, x, nu, cloud_args, tol=0.01, radius=1.0, facing=True,
     tie = np.nonzero(~same)[0]
     assert len(tie) <= max_ties * max(1, (fr >= 0).sum()), f"{len(tie)} different facets"
     if len(tie):
-        # a round-off tie: the compiled pick is a valid intersection with the same |g|
-        np.testing.assert_allclose(np.abs(gc[tie]), np.abs(gr[tie]), rtol=1e-12, atol=1e-14)
+        # a round-off tie: the compiled pick is a valid intersection with the same score
+        score = (lambda g: g) if largest else np.abs
+        np.testing.assert_allclose(score(gc[tie]), score(gr[tie]), rtol=1e-12, atol=1e-14)
         f2, r2, g2 = S._ray_search_numpy(x, nu, FacetCloud(*cloud_args), tol=tol,
                                          radius=radius, facing=facing,
-                                         pairs=(tie, fc[tie]))
+                                         pairs=(tie, fc[tie]), strict=strict, largest=largest)
         np.testing.assert_array_equal(f2[tie], fc[tie])
         np.testing.assert_allclose(g2[tie], gc[tie], rtol=0, atol=1e-12)
         np.testing.assert_allclose(r2[tie], rc[tie], rtol=0, atol=1e-11)
 
 
+@pytest.mark.parametrize("mode", range(len(MODES)))
 @pytest.mark.parametrize("kind", ["quad", "tri", "mixed"])
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_random_rays_match_numpy(kind, seed):
+def test_random_rays_match_numpy(kind, seed, mode):
     cloud = surface(7, kind, seed=seed)
     x, nu = rays(600, seed=10 + seed)
     for kw in (dict(tol=0.01, radius=1.0), dict(tol=0.01, radius=0.1),
                dict(tol=0.2, radius=1.0, facing=False), dict(tol=0.0, radius=0.0)):
+        kw.update(MODES[mode])
         ref, fast = both(x, nu, cloud, **kw)
         assert (ref[0] >= 0).sum() > 50            # the test sees hits and misses
         assert (ref[0] < 0).sum() > 20
@@ -114,6 +122,31 @@ def test_newton_matches_geometry_ray_intersect(kind):
     assert 0.2 * m < conv.sum() < m                    # converged and failed pairs both occur
     np.testing.assert_allclose(rs2[conv], rs[conv], rtol=0, atol=1e-12)
     np.testing.assert_allclose(g2[conv], g[conv], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("facing", [True, False])
+@pytest.mark.parametrize("kind", ["quad", "tri", "mixed"])
+def test_strict_newton_matches_geometry(kind, facing):
+    """The compiled strict intersection against geometry.ray_intersect_strict on a strongly
+    warped surface, where the triangle start misses, Newton is too slow, or both succeed."""
+    xf, tri = surface(4, kind, seed=3, amp=1.5)
+    rng = np.random.default_rng(5)
+    m = 4000
+    f = rng.integers(0, len(xf), m)
+    x = xf[f].mean(axis=1) + np.column_stack([rng.uniform(-0.2, 0.2, (m, 2)),
+                                              rng.uniform(-0.5, 0.5, m)])
+    nu = np.column_stack([rng.uniform(-0.6, 0.6, (m, 2)), -np.sign(rng.uniform(-0.3, 1, m))])
+    nu /= np.linalg.norm(nu, axis=1)[:, None]
+    rs, g, ok = G.ray_intersect_strict(x, nu, xf[f], tri[f], 0.01, facing)
+    rs2, g2, ok2 = S._STATE["mod"].ray_intersect(
+        x, nu, np.ascontiguousarray(xf[f]), tri[f], True, 0.01, facing)
+    np.testing.assert_array_equal(ok2, ok)
+    assert 0.05 * m < ok.sum() < 0.95 * m
+    if kind == "quad":                         # too slow for the strict test: rejected
+        assert (G.ray_intersect_strict(x, nu, xf[f], tri[f], 0.01, facing,
+                                       max_corrections=50)[2] & ~ok).sum() > 10
+    np.testing.assert_allclose(rs2[ok], rs[ok], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(g2[ok], g[ok], rtol=0, atol=1e-12)
 
 
 def test_edges_and_vertices_of_a_flat_grid_pick_the_lowest_facet():
@@ -162,7 +195,8 @@ def test_aimed_at_edges_and_vertices_of_warped_and_folded_surfaces(kind):
                     nus.append(nu if rng.uniform() < 0.8 else -nu)
         x, nu = np.array(pts), np.array(nus)
         # (tol > 0: with tol = 0 a point exactly on a vertex is inside or not by round-off)
-        for kw in (dict(tol=0.01, radius=1.0), dict(tol=0.05, radius=0.5, facing=False)):
+        for kw in (dict(tol=0.01, radius=1.0), dict(tol=0.05, radius=0.5, facing=False),
+                   dict(tol=0.01, radius=1.0, strict=True, largest=True)):
             ref, fast = both(x, nu, cloud, **kw)
             assert (ref[0] >= 0).mean() > 0.3
             assert_same(ref, fast, x, nu, cloud, **{"facing": True, **kw}, max_ties=0.5)
@@ -217,7 +251,8 @@ def test_given_pairs_match_numpy():
     fi = np.concatenate([fi, full_ref[0][hit], full_ref[0][hit]])
     perm = rng.permutation(len(pi))
     pairs = (pi[perm], fi[perm])
-    for kw in (dict(tol=0.05, radius=1.0), dict(tol=0.0, radius=0.0, facing=False)):
+    for kw in (dict(tol=0.05, radius=1.0), dict(tol=0.0, radius=0.0, facing=False),
+               dict(tol=0.05, radius=1.0, strict=True, largest=True)):
         ref, fast = both(x, nu, cloud, pairs=pairs, **kw)
         assert (ref[0] >= 0).sum() > 100
         assert_same(ref, fast, x, nu, cloud, **{"facing": True, **kw})

@@ -29,8 +29,11 @@ FRICTION_OFF = {
             "two-pass friction, 53 vs 52 steps, 583 vs 569 iterations)",
     "co21": "1.5e-2 of max |u| (node-on-facet augmented Lagrangian two-pass friction: the "
             "auto time steps drift from FEBio's once the cylinder slides, 55 vs 54 steps)",
-    "co48": "4.0e-3 of max |u|, 450 vs 540 iterations (sliding-elastic augmented Lagrangian "
-            "two-pass friction: fewer augmentations than FEBio while pressing)",
+    "co48": "6e-3 of max |u|, 448 vs 540 iterations (sliding-elastic augmented Lagrangian "
+            "two-pass friction: fewer augmentations than FEBio while pressing). With the "
+            "opt-in largest-gap pick its first three iterates equal FEBio's to every printed "
+            "digit; it departs at iterate 4 (accepted R·R 6.577168e-05 vs 6.290546e-05) and "
+            "ends as far off",
 }
 #: known to miss a tolerance (session 1 measurements; see the contact issue's notes)
 KNOWN_OFF = {
@@ -91,3 +94,17 @@ def test_node_on_facet_with_febio_s_lagged_projection(name, monkeypatch):
     else:
         assert c.du_rel <= 1e-3 and c.ds_rel <= 1e-3
         assert abs(c.iters - c.iters_ref) <= 0.2 * c.iters_ref, (c.iters, c.iters_ref)
+
+
+@needs_shared
+@pytest.mark.parametrize("name", ["co34", pytest.param("kb11", marks=pytest.mark.slow)])
+def test_sliding_elastic_with_febio_s_largest_gap(name, monkeypatch):
+    """The opt-in largest-gap pick (SlidingElastic.pick = "largest_gap"): where a ray meets two
+    neighbouring facets within search_tol FEBio keeps the larger gap; with it co34 follows FEBio
+    to 8e-8 (2.5e-5 with the nearest intersection) and kb11 to 2.5e-9 (7.8e-6)."""
+    from febkit.mechanics.contact.sliding_elastic import SlidingElastic
+    monkeypatch.setattr(SlidingElastic, "pick", "largest_gap")
+    c = compare(name, SHARED)
+    assert c.termination == "normal", c.error
+    assert c.steps == c.steps_ref and c.iters == c.iters_ref
+    assert c.du_rel <= 1e-6 and c.ds_rel <= 1e-6, (c.du_rel, c.ds_rel)

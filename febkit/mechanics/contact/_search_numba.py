@@ -19,10 +19,15 @@ ray–facet Newton and the choice of the best facet, with no (points × candidat
   (|det| ≤ 1e-10 |y,r × y,s|), convergence test (|Δρ| ≤ 1e-12 (1 + |ρ|)) and 30 iterations as
   :func:`.geometry.ray_intersect`. The 3×3 systems are solved by LU with partial pivoting
   (as LAPACK's ``getrf``/``getrs`` behind ``numpy.linalg.solve``).
+* Strict mode (``strict``, :func:`.geometry.ray_intersect_strict`): the start is where the line
+  meets a planar triangle of the facet within ``tol`` (none: no intersection), Newton without
+  step limit must settle (|Δ(ρ, g)| ≤ 1e-7) within 4 corrections, then the result is refined
+  by the Newton above.
 * Selection: an intersection counts if Newton converged, ρ is inside the facet within
   ``tol``, |g| ≤ ``radius`` (radius > 0) and — with ``facing`` — ν·ν_facet < 0; the smallest
-  |g| wins, ties going to the lowest facet index (the numpy code's stable sort over the
-  k-d tree's sorted candidate lists) or, for given pairs, to the first pair.
+  |g| wins (``largest``: the largest g), ties going to the lowest facet index (the numpy
+  code's stable sort over the k-d tree's sorted candidate lists) or, for given pairs, to the
+  first pair.
 """
 import numpy as np
 from numba import njit, prange
@@ -32,6 +37,8 @@ small = dict(inline="always", **opts)
 
 MAXITER = 30
 NEWTON_TOL = 1e-12
+STRICT_NEWTON_TOL = 1e-7        # geometry.STRICT_NEWTON_TOL
+STRICT_MAX_CORRECTIONS = 4      # geometry.STRICT_MAX_CORRECTIONS
 
 
 @njit(**small)
@@ -125,36 +132,43 @@ def _lu_solve3(A, b):
 
 @njit(**small)
 def _ray_pair(x0, x1, x2, v0, v1, v2, xf, f, tri, A, b):
-    """Newton for the intersection of x − gν with facet f (geometry.ray_intersect for one
-    pair). Returns (r, s, g, converged)."""
+    """Newton for the intersection of x − gν with facet f from its centre
+    (geometry.ray_intersect for one pair). Returns (r, s, g, converged)."""
     if tri:
-        r = 1.0 / 3.0
-        s = 1.0 / 3.0
-    else:
-        r = 0.0
-        s = 0.0
-    g = 0.0
+        return _ray_newton(x0, x1, x2, v0, v1, v2, xf, f, tri, 1.0 / 3.0, 1.0 / 3.0, 0.0, A, b)
+    return _ray_newton(x0, x1, x2, v0, v1, v2, xf, f, tri, 0.0, 0.0, 0.0, A, b)
+
+
+@njit(**opts)
+def _newton_correction(x0, x1, x2, v0, v1, v2, xf, f, tri, r, s, g, A, b):
+    """Newton's correction (Δr, Δs, Δg) for x − gν − y(ρ) = 0 at (r, s, g), left in b.
+    Returns True when the system is singular (|det| ≤ 1e-10 |y,r × y,s|)."""
+    y0, y1, y2, t00, t01, t02, t10, t11, t12 = _geom(xf, f, tri, r, s)
+    b[0] = x0 - g * v0 - y0
+    b[1] = x1 - g * v1 - y1
+    b[2] = x2 - g * v2 - y2
+    A[0, 0] = t00
+    A[1, 0] = t01
+    A[2, 0] = t02
+    A[0, 1] = t10
+    A[1, 1] = t11
+    A[2, 1] = t12
+    A[0, 2] = v0
+    A[1, 2] = v1
+    A[2, 2] = v2
+    c0 = t01 * t12 - t02 * t11
+    c1 = t02 * t10 - t00 * t12
+    c2 = t00 * t11 - t01 * t10
+    nn = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+    det = _lu_solve3(A, b)
+    return abs(det) <= 1e-10 * nn
+
+
+@njit(**small)
+def _ray_newton(x0, x1, x2, v0, v1, v2, xf, f, tri, r, s, g, A, b):
+    """geometry.ray_intersect's Newton for one pair from (r, s, g)."""
     for _ in range(MAXITER):
-        y0, y1, y2, t00, t01, t02, t10, t11, t12 = _geom(xf, f, tri, r, s)
-        b[0] = x0 - g * v0 - y0
-        b[1] = x1 - g * v1 - y1
-        b[2] = x2 - g * v2 - y2
-        A[0, 0] = t00
-        A[1, 0] = t01
-        A[2, 0] = t02
-        A[0, 1] = t10
-        A[1, 1] = t11
-        A[2, 1] = t12
-        A[0, 2] = v0
-        A[1, 2] = v1
-        A[2, 2] = v2
-        c0 = t01 * t12 - t02 * t11
-        c1 = t02 * t10 - t00 * t12
-        c2 = t00 * t11 - t01 * t10
-        nn = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
-        det = _lu_solve3(A, b)
-        sing = abs(det) <= 1e-10 * nn
-        if sing:
+        if _newton_correction(x0, x1, x2, v0, v1, v2, xf, f, tri, r, s, g, A, b):
             return r, s, g, False
         step = np.sqrt(b[0] * b[0] + b[1] * b[1])
         lim = 1.0
@@ -169,6 +183,76 @@ def _ray_pair(x0, x1, x2, v0, v1, v2, xf, f, tri, A, b):
     return r, s, g, False
 
 
+@njit(**opts)
+def _line_triangle(x0, x1, x2, v0, v1, v2, X, i, j, k, tol, facing):
+    """geometry._line_triangle for the triangle of vertices X[i], X[j], X[k]: returns
+    (hit, a, b, g)."""
+    e00 = X[j, 0] - X[i, 0]
+    e01 = X[j, 1] - X[i, 1]
+    e02 = X[j, 2] - X[i, 2]
+    e10 = X[k, 0] - X[i, 0]
+    e11 = X[k, 1] - X[i, 1]
+    e12 = X[k, 2] - X[i, 2]
+    n0 = e01 * e12 - e02 * e11
+    n1 = e02 * e10 - e00 * e12
+    n2 = e00 * e11 - e01 * e10
+    dn = v0 * n0 + v1 * n1 + v2 * n2
+    if facing:
+        if not (dn < 0):
+            return False, 0.0, 0.0, 0.0
+    elif dn == 0:
+        return False, 0.0, 0.0, 0.0
+    g = ((x0 - X[i, 0]) * n0 + (x1 - X[i, 1]) * n1 + (x2 - X[i, 2]) * n2) / dn
+    q0 = x0 - g * v0 - X[i, 0]
+    q1 = x1 - g * v1 - X[i, 1]
+    q2 = x2 - g * v2 - X[i, 2]
+    g00 = e00 * e00 + e01 * e01 + e02 * e02
+    g01 = e00 * e10 + e01 * e11 + e02 * e12
+    g11 = e10 * e10 + e11 * e11 + e12 * e12
+    det = g00 * g11 - g01 * g01
+    if not (det > 0):
+        return False, 0.0, 0.0, 0.0
+    p0 = e00 * q0 + e01 * q1 + e02 * q2
+    p1 = e10 * q0 + e11 * q1 + e12 * q2
+    a = (g11 * p0 - g01 * p1) / det
+    bb = (g00 * p1 - g01 * p0) / det
+    ok = a >= -tol and bb >= -tol and a + bb <= 1 + tol
+    return ok, a, bb, g
+
+
+@njit(**opts)
+def _ray_strict(x0, x1, x2, v0, v1, v2, xf, f, tri, tol, facing, A, b):
+    """geometry.ray_intersect_strict for one pair. Returns (r, s, g, ok)."""
+    X = xf[f]
+    if tri:
+        hit, a, bb, g = _line_triangle(x0, x1, x2, v0, v1, v2, X, 0, 1, 2, tol, facing)
+        r = a
+        s = bb
+    else:
+        hit, a, bb, g = _line_triangle(x0, x1, x2, v0, v1, v2, X, 0, 1, 3, tol, facing)
+        r = -1.0 + 2.0 * a
+        s = -1.0 + 2.0 * bb
+        if not hit:
+            hit, a, bb, g = _line_triangle(x0, x1, x2, v0, v1, v2, X, 2, 3, 1, tol, facing)
+            r = 1.0 - 2.0 * a
+            s = 1.0 - 2.0 * bb
+    if not hit:
+        return r, s, g, False
+    settled = False
+    for _ in range(STRICT_MAX_CORRECTIONS):
+        if _newton_correction(x0, x1, x2, v0, v1, v2, xf, f, tri, r, s, g, A, b):
+            return r, s, g, False
+        r += b[0]
+        s += b[1]
+        g += b[2]
+        if np.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2]) <= STRICT_NEWTON_TOL:
+            settled = True
+            break
+    if not settled:
+        return r, s, g, False
+    return _ray_newton(x0, x1, x2, v0, v1, v2, xf, f, tri, r, s, g, A, b)
+
+
 @njit(**small)
 def _inside(r, s, tri, tol):
     if tri:
@@ -178,9 +262,9 @@ def _inside(r, s, tri, tol):
 
 @njit(**small)
 def _evaluate(x0, x1, x2, v0, v1, v2, u0, u1, u2, xf, is_tri, centroids, radii, f, tol,
-              thr_a, thr_b, use_radius, radius, facing, A, b):
+              thr_a, thr_b, use_radius, radius, facing, strict, largest, A, b):
     """Pre-filter, Newton and acceptance for point x (normal ν, unit normal u) and facet f.
-    Returns (accepted, |g|, r, s, g)."""
+    Returns (accepted, score, r, s, g); the score is |g| (−g with ``largest``)."""
     d0 = centroids[f, 0] - x0
     d1 = centroids[f, 1] - x1
     d2 = centroids[f, 2] - x2
@@ -191,7 +275,10 @@ def _evaluate(x0, x1, x2, v0, v1, v2, u0, u1, u2, xf, is_tri, centroids, radii, 
     if not (dline <= radii[f] * thr_a * thr_b + 1e-12):
         return False, 0.0, 0.0, 0.0, 0.0
     tri = is_tri[f]
-    r, s, g, conv = _ray_pair(x0, x1, x2, v0, v1, v2, xf, f, tri, A, b)
+    if strict:
+        r, s, g, conv = _ray_strict(x0, x1, x2, v0, v1, v2, xf, f, tri, tol, facing, A, b)
+    else:
+        r, s, g, conv = _ray_pair(x0, x1, x2, v0, v1, v2, xf, f, tri, A, b)
     if not conv or not _inside(r, s, tri, tol):
         return False, 0.0, r, s, g
     ag = abs(g)
@@ -207,6 +294,8 @@ def _evaluate(x0, x1, x2, v0, v1, v2, u0, u1, u2, xf, is_tri, centroids, radii, 
             j = 1.0
         if not ((c0 / j) * v0 + (c1 / j) * v1 + (c2 / j) * v2 < 0):
             return False, 0.0, r, s, g
+    if largest:
+        return True, -g, r, s, g
     return True, ag, r, s, g
 
 
@@ -268,7 +357,7 @@ def _cell_range(x, rad, lo, h, n):
 
 @njit(parallel=True, **opts)
 def ray_search_grid(points, normals, xf, is_tri, centroids, radii, rad, tol, thr_a, thr_b,
-                    use_radius, radius, facing, lo, h, dims, start, order,
+                    use_radius, radius, facing, strict, largest, lo, h, dims, start, order,
                     facet_out, rs_out, g_out):
     """ray_search over the grid's candidates: point i considers the facets whose centroid
     lies within rad[i] (skipped if rad[i] is not finite or negative). Writes facet (−1: none),
@@ -312,7 +401,8 @@ def ray_search_grid(points, normals, xf, is_tri, centroids, radii, rad, tol, thr
                             continue
                         ok, sc, r, s, g = _evaluate(x0, x1, x2, v0, v1, v2, u0, u1, u2, xf,
                                                     is_tri, centroids, radii, f, tol, thr_a,
-                                                    thr_b, use_radius, radius, facing, A, b)
+                                                    thr_b, use_radius, radius, facing,
+                                                    strict, largest, A, b)
                         if ok and (sc < bscore or (sc == bscore and f < best)):
                             best = f
                             bscore = sc
@@ -328,7 +418,7 @@ def ray_search_grid(points, normals, xf, is_tri, centroids, radii, rad, tol, thr
 
 @njit(**opts)
 def ray_search_pairs(points, normals, xf, is_tri, centroids, radii, pi, fi, tol, thr_a, thr_b,
-                     use_radius, radius, facing, facet_out, rs_out, g_out):
+                     use_radius, radius, facing, strict, largest, facet_out, rs_out, g_out):
     """ray_search over given (point, facet) pairs, in their order (ties: the first pair)."""
     m = points.shape[0]
     score = np.full(m, np.inf)
@@ -347,7 +437,7 @@ def ray_search_pairs(points, normals, xf, is_tri, centroids, radii, pi, fi, tol,
         u0, u1, u2 = _unit(v0, v1, v2)
         ok, sc, r, s, g = _evaluate(x0, x1, x2, v0, v1, v2, u0, u1, u2, xf, is_tri, centroids,
                                     radii, f, tol, thr_a, thr_b, use_radius, radius, facing,
-                                    A, b)
+                                    strict, largest, A, b)
         if ok and sc < score[i]:
             score[i] = sc
             facet_out[i] = f
@@ -357,9 +447,10 @@ def ray_search_pairs(points, normals, xf, is_tri, centroids, radii, pi, fi, tol,
 
 
 @njit(**opts)
-def ray_intersect(x, nu, xf, is_tri):
-    """Pairwise ray–facet Newton (the compiled :func:`.geometry.ray_intersect`, for tests):
-    x, nu (m, 3), xf (m, 4, 3), is_tri (m,) → ρ (m, 2), g (m,), converged (m,)."""
+def ray_intersect(x, nu, xf, is_tri, strict=False, tol=0.0, facing=True):
+    """Pairwise ray–facet intersection, for tests: the compiled :func:`.geometry.ray_intersect`
+    (``strict`` False) or :func:`.geometry.ray_intersect_strict` (``tol``, ``facing``).
+    x, nu (m, 3), xf (m, 4, 3), is_tri (m,) → ρ (m, 2), g (m,), converged / ok (m,)."""
     m = x.shape[0]
     rs = np.empty((m, 2))
     g = np.empty(m)
@@ -367,8 +458,13 @@ def ray_intersect(x, nu, xf, is_tri):
     A = np.empty((3, 3))
     b = np.empty(3)
     for k in range(m):
-        r, s, gk, ok = _ray_pair(x[k, 0], x[k, 1], x[k, 2], nu[k, 0], nu[k, 1], nu[k, 2], xf, k,
-                                 is_tri[k], A, b)
+        x0, x1, x2 = x[k, 0], x[k, 1], x[k, 2]
+        v0, v1, v2 = nu[k, 0], nu[k, 1], nu[k, 2]
+        if strict:
+            r, s, gk, ok = _ray_strict(x0, x1, x2, v0, v1, v2, xf, k, is_tri[k], tol, facing,
+                                       A, b)
+        else:
+            r, s, gk, ok = _ray_pair(x0, x1, x2, v0, v1, v2, xf, k, is_tri[k], A, b)
         rs[k, 0] = r
         rs[k, 1] = s
         g[k] = gk

@@ -21,6 +21,16 @@ unrestricted solution together with an "inside within tolerance" test.
 Ray projection (normal projection used by sliding-elastic and tied-elastic): solve
 x − g ν − y(ρ) = 0 for (ρ, g) — the intersection of the line through x along ν with the
 (extended) facet; g is the signed distance along −ν.
+
+Strict ray projection (sliding-elastic as FEBio computes it, :func:`ray_intersect_strict`):
+the line must first meet a planar triangle of the facet within the tolerance (a quad's
+triangles (0, 1, 3), then (2, 3, 1)); that intersection starts Newton's method on the bilinear
+facet, which must settle (|Δ(ρ, g)| ≤ 1e-7) within 4 corrections. A ray that needs more —
+a strongly warped quad met far from its centre, where the bilinear intersection is poorly
+determined — does not intersect that facet (the point goes to a neighbour or is released).
+The rule was found from FEBio's results (co47, step 1, iterate 8: at the line-search trial
+s = 13.3 two points per pass meet such a quad, Newton corrections 0.40, 0.077, 3.1e-3,
+5.1e-6, 1.3e-11; FEBio releases those points, 80 → 78 in contact).
 """
 from __future__ import annotations
 
@@ -29,7 +39,7 @@ import numpy as np
 __all__ = [
     "QUAD_NODES_RS", "TRI_NODES_RS", "shape", "facet_centre_rs", "surface_point",
     "tangents", "normal", "inside", "closest_point", "closest_point_on_facet",
-    "ray_intersect", "cross_matrix",
+    "ray_intersect", "ray_triangle_start", "ray_intersect_strict", "cross_matrix",
 ]
 
 QUAD_NODES_RS = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
@@ -213,7 +223,7 @@ def closest_point_on_facet(x: np.ndarray, xf: np.ndarray, is_tri: np.ndarray):
 
 
 def ray_intersect(x: np.ndarray, nu: np.ndarray, xf: np.ndarray, is_tri: np.ndarray,
-                  rs0=None, tol: float = 1e-12, maxiter: int = 30):
+                  rs0=None, tol: float = 1e-12, maxiter: int = 30, g0=None):
     """Intersection of the lines x − g ν with the (extended) facets, pairwise.
 
     Solves x − g ν − y(ρ) = 0 for (ρ, g) by Newton's method (Jacobian −[y,r, y,s, ν]).
@@ -227,7 +237,7 @@ def ray_intersect(x: np.ndarray, nu: np.ndarray, xf: np.ndarray, is_tri: np.ndar
     m = len(x)
     is_tri = np.broadcast_to(np.asarray(is_tri, dtype=bool), (m,))
     rs = facet_centre_rs(is_tri) if rs0 is None else np.array(rs0, dtype=float)
-    g = np.zeros(m)
+    g = np.zeros(m) if g0 is None else np.array(g0, dtype=float)
     conv = np.zeros(m, dtype=bool)
     bad = np.zeros(m, dtype=bool)
     act = np.arange(m)
@@ -254,3 +264,103 @@ def ray_intersect(x: np.ndarray, nu: np.ndarray, xf: np.ndarray, is_tri: np.ndar
         conv[act[done & ~sing]] = True
         act = act[~done]
     return rs, g, conv & ~bad
+
+
+#: strict ray projection: Newton's tolerance on |Δ(ρ, g)| and the corrections allowed
+STRICT_NEWTON_TOL = 1e-7
+STRICT_MAX_CORRECTIONS = 4
+
+
+def _line_triangle(x, nu, p0, p1, p2, tol, facing):
+    """The line x − g ν against the planar triangles (p0, p1, p2) (each (m, 3)): barycentric
+    (a, b) of the intersection (y = p0 + a (p1 − p0) + b (p2 − p0)), g, and whether it lies in
+    the triangle within ``tol`` (a, b ≥ −tol, a + b ≤ 1 + tol), the line is not parallel to it
+    and — with ``facing`` — the triangle faces the point (ν·(e0 × e1) < 0)."""
+    e0, e1 = p1 - p0, p2 - p0
+    n = np.cross(e0, e1)
+    dn = np.einsum("mi,mi->m", nu, n)
+    ok = (dn < 0) if facing else (dn != 0)
+    g = np.einsum("mi,mi->m", x - p0, n) / np.where(dn != 0, dn, 1.0)
+    q = x - g[:, None] * nu - p0
+    g00 = np.einsum("mi,mi->m", e0, e0)
+    g01 = np.einsum("mi,mi->m", e0, e1)
+    g11 = np.einsum("mi,mi->m", e1, e1)
+    det = g00 * g11 - g01 * g01
+    ok &= det > 0
+    det = np.where(det > 0, det, 1.0)
+    q0 = np.einsum("mi,mi->m", e0, q)
+    q1 = np.einsum("mi,mi->m", e1, q)
+    a = (g11 * q0 - g01 * q1) / det
+    b = (g00 * q1 - g01 * q0) / det
+    ok &= (a >= -tol) & (b >= -tol) & (a + b <= 1 + tol)
+    return a, b, g, ok
+
+
+def ray_triangle_start(x: np.ndarray, nu: np.ndarray, xf: np.ndarray, is_tri: np.ndarray,
+                       tol: float, facing: bool = True):
+    """Start of the strict ray projection: where the line x − g ν meets a planar triangle of
+    each facet within ``tol`` — a tri3 facet itself, a quad's triangle (0, 1, 3), else its
+    triangle (2, 3, 1). Returns ρ (m, 2) in the facet's natural coordinates, g (m,) and hit
+    (m,) (False: neither triangle is met)."""
+    x = np.asarray(x, dtype=float)
+    nu = np.asarray(nu, dtype=float)
+    xf = np.asarray(xf, dtype=float)
+    m = len(x)
+    is_tri = np.broadcast_to(np.asarray(is_tri, dtype=bool), (m,))
+    a1, b1, g1, h1 = _line_triangle(x, nu, xf[:, 0], xf[:, 1], np.where(
+        is_tri[:, None], xf[:, 2], xf[:, 3]), tol, facing)
+    a2, b2, g2, h2 = _line_triangle(x, nu, xf[:, 2], xf[:, 3], xf[:, 1], tol, facing)
+    h2 &= ~is_tri & ~h1
+    rs = np.where(is_tri[:, None], np.stack([a1, b1], -1),
+                  np.where(h2[:, None], np.stack([1 - 2 * a2, 1 - 2 * b2], -1),
+                           np.stack([-1 + 2 * a1, -1 + 2 * b1], -1)))
+    return rs, np.where(h2, g2, g1), h1 | h2
+
+
+def ray_intersect_strict(x: np.ndarray, nu: np.ndarray, xf: np.ndarray, is_tri: np.ndarray,
+                         tol: float, facing: bool = True,
+                         newton_tol: float = STRICT_NEWTON_TOL,
+                         max_corrections: int = STRICT_MAX_CORRECTIONS):
+    """The strict ray projection (module docstring), pairwise: the triangle start
+    (:func:`ray_triangle_start`), then Newton's method on x − g ν − y(ρ) = 0 without step limit,
+    accepted if |Δ(ρ, g)| ≤ ``newton_tol`` after at most ``max_corrections`` corrections; the
+    accepted intersection is then refined to :func:`ray_intersect`'s tolerance. Returns ρ (m, 2),
+    g (m,) and ok (m,) — the start hit and Newton settled in time; the caller applies the
+    inside, radius and facing tests to the refined ρ.
+
+    The reference of the compiled strict search (``_search_numba._ray_strict``); change both
+    together."""
+    x = np.asarray(x, dtype=float)
+    nu = np.asarray(nu, dtype=float)
+    xf = np.asarray(xf, dtype=float)
+    m = len(x)
+    is_tri = np.broadcast_to(np.asarray(is_tri, dtype=bool), (m,))
+    rs, g, ok = ray_triangle_start(x, nu, xf, is_tri, tol, facing)
+    settled = np.zeros(m, dtype=bool)
+    act = np.nonzero(ok)[0]
+    for _ in range(max_corrections):
+        if len(act) == 0:
+            break
+        N, dN, _ = shape(rs[act], is_tri[act])
+        fa, na = xf[act], nu[act]
+        tau = tangents(fa, dN)
+        res = x[act] - g[act, None] * na - surface_point(fa, N)
+        Q = np.stack([tau[:, 0], tau[:, 1], na], axis=-1)
+        det = np.linalg.det(Q)
+        nn = np.linalg.norm(np.cross(tau[:, 0], tau[:, 1]), axis=-1)
+        sing = np.abs(det) <= 1e-10 * nn
+        dz = np.linalg.solve(np.where(sing[:, None, None], np.eye(3), Q), res[..., None])[..., 0]
+        rs[act] += dz[:, :2]
+        g[act] += dz[:, 2]
+        done = np.linalg.norm(dz, axis=-1) <= newton_tol
+        ok[act[sing]] = False
+        settled[act[done & ~sing]] = True
+        act = act[~done & ~sing]
+    ok &= settled
+    idx = np.nonzero(ok)[0]
+    if len(idx):
+        rs2, g2, conv = ray_intersect(x[idx], nu[idx], xf[idx], is_tri[idx], rs0=rs[idx],
+                                      g0=g[idx])
+        rs[idx], g[idx] = rs2, g2
+        ok[idx] = conv
+    return rs, g, ok

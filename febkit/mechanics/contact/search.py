@@ -195,13 +195,17 @@ def nearest_on_surface(points: np.ndarray, cloud: FacetCloud):
 
 
 def ray_search(points: np.ndarray, normals: np.ndarray, cloud: FacetCloud, tol: float = 0.01,
-               radius: float = 1.0, facing: bool = True, pairs=None):
+               radius: float = 1.0, facing: bool = True, pairs=None, pick: str = "nearest",
+               strict: bool = False):
     """Projection of points along their normals onto a facet set (sliding-elastic's normal
     projection). The line x − g ν is intersected with every candidate facet; an intersection
     counts if it is inside the facet within ``tol``, |g| ≤ ``radius`` (when radius > 0) and —
-    with ``facing`` — the facet faces the point (ν·ν_facet < 0). The one with the smallest |g|
-    wins (ties: the lowest facet index; with ``pairs``, the first pair). Returns facet (m,)
-    (−1: none), ρ (m, 2), g (m,).
+    with ``facing`` — the facet faces the point (ν·ν_facet < 0). With ``pick="nearest"`` the
+    one with the smallest |g| wins, with ``pick="largest_gap"`` the one with the largest g
+    (the deepest penetration; ties: the lowest facet index; with ``pairs``, the first pair).
+    ``strict`` uses :func:`.geometry.ray_intersect_strict` (a facet is met only if the line
+    meets one of its planar triangles and Newton settles within 4 corrections) instead of
+    :func:`.geometry.ray_intersect`. Returns facet (m,) (−1: none), ρ (m, 2), g (m,).
 
     Candidates: the facets whose centroid lies within ``radius`` + R_f of the point (radius
     ≤ 0: within the nearest node's distance + R_f), or the given ``pairs`` = (point idx, facet
@@ -209,10 +213,24 @@ def ray_search(points: np.ndarray, normals: np.ndarray, cloud: FacetCloud, tol: 
     """
     points = np.asarray(points, dtype=float)
     normals = np.asarray(normals, dtype=float)
+    if pick not in _PICKS:
+        raise ValueError(f"ray_search: pick must be one of {', '.join(_PICKS)}, not {pick!r}")
+    largest = pick == "largest_gap"
     if len(points) and len(cloud) and compiled_available():
         return _ray_search_compiled(_STATE["mod"], points, normals, cloud, tol, radius, facing,
-                                    pairs)
-    return _ray_search_numpy(points, normals, cloud, tol, radius, facing, pairs)
+                                    pairs, bool(strict), largest)
+    return _ray_search_numpy(points, normals, cloud, tol, radius, facing, pairs, bool(strict),
+                             largest)
+
+
+_PICKS = ("nearest", "largest_gap")
+
+
+def _prefilter_factor(tol):
+    """A point y(ρ) of a facet with ρ inside within ``tol`` lies within this factor times the
+    facet's bounding radius of its centroid: y − c = Σ N_a (y_a − c) and Σ |N_a| ≤ 1 + 4 tol
+    (triangles: two coordinates down to −tol; quads: (1 + tol)²)."""
+    return 1.0 + 4.0 * max(tol, 0.0)
 
 
 def _ray_radius(points, cloud, radius):
@@ -247,7 +265,8 @@ def _grid(cloud, rad):
         h *= 1.5
 
 
-def _ray_search_compiled(nb, points, normals, cloud, tol, radius, facing, pairs):
+def _ray_search_compiled(nb, points, normals, cloud, tol, radius, facing, pairs, strict=False,
+                         largest=False):
     """:func:`ray_search` with the compiled module ``nb`` (:mod:`._search_numba`)."""
     m = len(points)
     facet = np.empty(m, dtype=np.int64)
@@ -262,7 +281,7 @@ def _ray_search_compiled(nb, points, normals, cloud, tol, radius, facing, pairs)
     nrm = c(normals, dtype=np.float64)
     use_radius = bool(radius and radius > 0)
     rad_g = float(radius) if use_radius else 0.0
-    thr_a = 1.0 + 2.0 * max(tol, 0.0)
+    thr_a = _prefilter_factor(tol)
     thr_b = 1 + 1e-9
     if pairs is None:
         if not np.isfinite(pts).all():         # as the k-d tree of the numpy path
@@ -272,8 +291,8 @@ def _ray_search_compiled(nb, points, normals, cloud, tol, radius, facing, pairs)
         h, dims = _grid(cloud, rad)
         lo, start, order = nb.build_grid(cen, h, dims)
         nb.ray_search_grid(pts, nrm, xf, tri, cen, radii, rad, float(tol), thr_a, thr_b,
-                           use_radius, rad_g, bool(facing), lo, h, dims, start, order,
-                           facet, rs, gap)
+                           use_radius, rad_g, bool(facing), strict, largest, lo, h, dims,
+                           start, order, facet, rs, gap)
     else:
         pi = c(pairs[0], dtype=np.int64)
         fi = c(pairs[1], dtype=np.int64)
@@ -285,11 +304,12 @@ def _ray_search_compiled(nb, points, normals, cloud, tol, radius, facing, pairs)
         pi = np.where(pi < 0, pi + m, pi)
         fi = np.where(fi < 0, fi + len(cloud), fi)
         nb.ray_search_pairs(pts, nrm, xf, tri, cen, radii, pi, fi, float(tol), thr_a, thr_b,
-                            use_radius, rad_g, bool(facing), facet, rs, gap)
+                            use_radius, rad_g, bool(facing), strict, largest, facet, rs, gap)
     return facet, rs, gap
 
 
-def _ray_search_numpy(points, normals, cloud, tol=0.01, radius=1.0, facing=True, pairs=None):
+def _ray_search_numpy(points, normals, cloud, tol=0.01, radius=1.0, facing=True, pairs=None,
+                      strict=False, largest=False):
     """The numpy reference of :func:`ray_search` (k-d tree ball, vectorised narrow phase)."""
     points = np.asarray(points, dtype=float)
     normals = np.asarray(normals, dtype=float)
@@ -309,7 +329,7 @@ def _ray_search_numpy(points, normals, cloud, tol=0.01, radius=1.0, facing=True,
     # bounding radius (widened by the inside tolerance) of its centroid
     nun = normals[pi] / np.linalg.norm(normals[pi], axis=1, keepdims=True)
     dline = np.linalg.norm(np.cross(cloud.centroids[fi] - points[pi], nun), axis=1)
-    near = dline <= cloud.radii[fi] * (1.0 + 2.0 * max(tol, 0.0)) * (1 + 1e-9) + 1e-12
+    near = dline <= cloud.radii[fi] * _prefilter_factor(tol) * (1 + 1e-9) + 1e-12
     pi, fi = pi[near], fi[near]
     if len(pi) == 0:
         return facet, rs, gap
@@ -317,7 +337,10 @@ def _ray_search_numpy(points, normals, cloud, tol=0.01, radius=1.0, facing=True,
     nu = normals[pi]
     xf = cloud.xf[fi]
     tri = cloud.is_tri[fi]
-    prs, g, conv = G.ray_intersect(xp, nu, xf, tri)
+    if strict:
+        prs, g, conv = G.ray_intersect_strict(xp, nu, xf, tri, tol, facing)
+    else:
+        prs, g, conv = G.ray_intersect(xp, nu, xf, tri)
     ok = conv & G.inside(prs, tri, tol)
     if radius and radius > 0:
         ok &= np.abs(g) <= radius
@@ -325,7 +348,7 @@ def _ray_search_numpy(points, normals, cloud, tol=0.01, radius=1.0, facing=True,
         _, dN, _ = G.shape(prs, tri)
         ns, _ = G.normal(G.tangents(xf, dN))
         ok &= np.einsum("ni,ni->n", ns, nu) < 0
-    score = np.where(ok, np.abs(g), np.inf)
+    score = np.where(ok, -g if largest else np.abs(g), np.inf)
     best = _pick(pi, score, m)
     hit = best >= 0
     facet[hit] = fi[best[hit]]

@@ -4,8 +4,12 @@ Gauss-point integration).
 
 Contact points: the Gauss points of the primary facets (QUAD4G4 / TRI3G3). Each point is
 projected along its *current primary* normal ν onto the secondary surface (ray intersection,
-inside within ``search_tol``, facet facing the point, |g| ≤ ``search_radius``; the nearest
-intersection wins): q = x_p − g ν, g = ν·(x_p − q) + offset (> 0 = penetration). A point is
+inside within ``search_tol``, facet facing the point, |g| ≤ ``search_radius``, a facet
+counting only if the strict intersection of :func:`.geometry.ray_intersect_strict` meets it;
+the nearest intersection wins — FEBio's largest gap is the opt-in
+``SlidingElastic.pick = "largest_gap"``, see below): q = x_p − g ν,
+g = ν·(x_p − q) + offset (> 0 = penetration).
+A point is
 released (λ = 0, no contact) when it does not project, when g > search_radius (> 0), or —
 without ``tension`` — when λ + ε g < 0. Traction t = −⟨λ + ε g⟩ ν, integrated over the *current*
 primary surface: f = [N_a t ; −M_b t] |j| w. ε = penalty(t) · ε_facet · psf, with the
@@ -129,13 +133,30 @@ Ruled out (co44/co45, restarted from FEBio's converged states): resetting the re
 at the initial residual (breaks co44 from step 26 on); the slipping points' stiffness at a
 step's first reformation taken from the previous step's stick/slip state (co45's first Δu
 1.01 vs FEBio's 0.372); dropping the tangential multiplier of slipping points in the
-augmentation (co44's step-38 norms 4.4e-2, 9.4e-2). Open: co47 now departs in step 1,
-iterate 8 (s 0.098933 vs FEBio's 0.098693), whose line search evaluates s ≈ 13 (76 points
-per pass in contact, all slipping); s₁ for the referenced slipping points as well gives
-0.098939 there (and co47 246 iterations) but moves co44 (4.8e-6, 395 iterations) and co48.
-co48's first iterate is 4.6e-5 off in R·R with fric_coeff = 0 as well, so it is not a
-friction rule. co45 departs in step 12 (FEBio: 27 iterations and 2 augmentations, febkit 12
-and none; 1e-1 apart at the step's end, 1.4e-5 at t = 1).
+augmentation (co44's step-38 norms 4.4e-2, 9.4e-2). co45 departs in step 12 (FEBio: 27
+iterations and 2 augmentations, febkit 12 and none; 1e-1 apart at the step's end, 1.4e-5 at
+t = 1).
+
+Projection rules (measured). *Largest gap*: in co48's second pass (block points onto a
+faceted cylinder) points near the cylinder's facet edges have rays that meet both
+neighbouring facets within ``search_tol``; FEBio keeps the intersection with the larger gap
+(20 points at the first iterate, gaps 0.010301 vs 0.010264). With it co48's first three
+iterates equal FEBio's to every printed digit (R·R 1.374237e-02, 5.286946e-03, 2.179197e-03;
+before 1.374174e-02, 5.286712e-03), co34 moves from 2.5e-5 to 8e-8 of FEBio's displacements,
+kb11 from 7.8e-6 to 2.5e-9. *Strict intersection*: co47's step 1, iterate 8 has a line-search
+trial (s = 13.3) where two points per pass meet a strongly warped quad whose intersection
+takes Newton 5 corrections from the triangle start; FEBio treats them as not meeting that
+facet (they fall to a neighbour with gap −0.083 and are released, 78 instead of 80 points per
+pass in contact). With both rules co47's iterate 8 takes s = 0.098687 (FEBio 0.098693; 0.098933
+with the nearest-|g| rule) and co47 ends 2e-4 from FEBio (largest gap alone: 2.6e-3).
+
+Why the largest gap is not the default: the real knee (``openknee_samples/knee_tet_default``,
+tri3 facets, search_radius 3) then stalls at t = 0.995 (the residual stays at R·R ≈ 1e-3, energy
+and displacement converged: 5–40 points per search on a facet edge, within 0.007 of each other
+in g, switch facets between iterates) and stops with negative Jacobians; with the nearest
+intersection it reaches 1500 N in 16 steps. The strict test alone changes none of the
+reference results (nor the knee), so it is on; with the nearest rule co34 is 2.5e-5 from FEBio,
+kb11 7.8e-6, co47 2.4e-4 (in stresses), co40 47 (48) iterations.
 """
 from __future__ import annotations
 
@@ -164,6 +185,13 @@ class SlidingElastic(ContactInterface):
         "shell_bottom_secondary": 0, "offset": 0.0, "penalty_sf": 1.0, "max_penalty_sf": 0.0,
         "fric_penalty": 0.0, "ktmult": 0.0,
     }
+
+    #: which intersection wins when a ray meets several facets (see the module docstring):
+    #: "nearest" (smallest |g|, the default) or "largest_gap" (FEBio's; co34, kb11 and co48's
+    #: first iterates match FEBio more closely, the knee sample stalls at 1500 N)
+    pick = "nearest"
+    #: the strict intersection test (:func:`.geometry.ray_intersect_strict`), FEBio's
+    strict = True
 
     def __init__(self, component, model, problem):
         super().__init__(component, model, problem)
@@ -246,12 +274,12 @@ class SlidingElastic(ContactInterface):
         for p in self.passes:
             cloud = FacetCloud(x[p.M.conn4], p.M.is_tri, x[p.M.nodes])
             xp, nu = self._normals(p, x)
-            if research:
-                facet, rs, g = ray_search(xp, nu, cloud, self.search_tol, R)
-            else:
+            pairs = None
+            if not research:
                 idx = np.nonzero(p.facet >= 0)[0]
-                facet, rs, g = ray_search(xp, nu, cloud, self.search_tol, R,
-                                          pairs=(idx, p.facet[idx]))
+                pairs = (idx, p.facet[idx])
+            facet, rs, g = ray_search(xp, nu, cloud, self.search_tol, R, pairs=pairs,
+                                      pick=self.pick, strict=self.strict)
             g = g + self.offset
             found = facet >= 0
             if R > 0:
