@@ -260,3 +260,47 @@ def test_residual_vanishes_at_febio_converged_state_co34(monkeypatch):
     u = last[["ux", "uy", "uz"]].to_numpy().ravel()
     R = sy._residual_at(u)[sy.dm.free_index]
     assert R @ R < 1e-5
+
+
+def test_projection_keeps_a_facet_its_ray_still_meets(monkeypatch):
+    """FEBio's kept facet: a point keeps its facet while its ray meets it within search_tol
+    (here on a flat plane, where a neighbour gives the same g, the fresh search's tie rule
+    would take the lowest facet index); a point whose facet it no longer meets is searched
+    for again; without keep_facet every point is searched afresh."""
+    from febkit.mechanics.contact.sliding_elastic import SlidingElastic
+
+    X, blocks, prim, sec = two_blocks(pen=0.01, shift=(-0.0613, 0.0))
+    comp, model, prob = make_setup(X, blocks, prim, sec, "sliding-elastic",
+                                   {"penalty": 1.0, "search_tol": 0.05})
+    ci = make_contact(comp, model, prob)
+    p = ci.passes[0]
+    ci.update(X, 0)
+    fresh = p.facet.copy()
+    assert np.all(fresh >= 0)
+    xp, nu = ci._normals(p, X)
+    # the points within the tolerance of a shared edge: their ray meets two facets
+    from febkit.mechanics.contact.search import FacetCloud, ray_search
+    cloud = FacetCloud(X[p.M.conn4], p.M.is_tri, X[p.M.nodes])
+    alt = fresh.copy()
+    for i in range(p.m):
+        for f in range(len(p.M.conn4)):
+            if f != fresh[i]:
+                ff, _, g = ray_search(xp[i:i + 1], nu[i:i + 1], cloud, 0.05, 1.0,
+                                      pairs=(np.zeros(1, np.int64), np.array([f])))
+                if ff[0] == f:
+                    alt[i] = f
+    edge = np.nonzero(alt != fresh)[0]
+    assert len(edge) >= 2
+    far = np.setdiff1d(np.arange(p.m), edge)[:3]
+    start = fresh.copy()
+    start[edge] = alt[edge]                       # a neighbour the ray also meets
+    start[far] = (fresh[far] + 4) % len(p.M.conn4)  # a facet the ray does not meet
+    assert np.all(start[far] != fresh[far])
+    p.facet = start.copy()
+    ci.update(X, 1)
+    np.testing.assert_array_equal(p.facet[edge], alt[edge])
+    np.testing.assert_array_equal(p.facet[far], fresh[far])
+    monkeypatch.setattr(SlidingElastic, "keep_facet", False)
+    p.facet = start.copy()
+    ci.update(X, 2)
+    np.testing.assert_array_equal(p.facet, fresh)

@@ -98,13 +98,16 @@ def test_node_on_facet_with_febio_s_lagged_projection(name, monkeypatch):
 
 @needs_shared
 @pytest.mark.parametrize("name", ["co34", pytest.param("kb11", marks=pytest.mark.slow)])
-def test_sliding_elastic_with_febio_s_largest_gap(name, monkeypatch):
-    """The opt-in largest-gap pick (SlidingElastic.pick = "largest_gap"): where a ray meets two
-    neighbouring facets within search_tol FEBio keeps the larger gap; with it co34 follows FEBio
-    to 8e-8 (2.5e-5 with the nearest intersection) and kb11 to 2.5e-9 (7.8e-6)."""
+def test_sliding_elastic_projection_rules(name, monkeypatch):
+    """FEBio's projection rules of sliding-elastic (kept facet, largest gap, strict
+    intersection): co34 follows FEBio to 4.7e-7 of max |u|, kb11 to 2.5e-9 — with the nearest
+    |g| and no kept facet 2.5e-5 and 7.8e-6."""
     from febkit.mechanics.contact.sliding_elastic import SlidingElastic
-    monkeypatch.setattr(SlidingElastic, "pick", "largest_gap")
     c = compare(name, SHARED)
     assert c.termination == "normal", c.error
     assert c.steps == c.steps_ref and c.iters == c.iters_ref
     assert c.du_rel <= 1e-6 and c.ds_rel <= 1e-6, (c.du_rel, c.ds_rel)
+    monkeypatch.setattr(SlidingElastic, "pick", "nearest")
+    monkeypatch.setattr(SlidingElastic, "keep_facet", False)
+    c2 = compare(name, SHARED)
+    assert c2.du_rel > 10 * max(c.du_rel, 1e-7), (c2.du_rel, c.du_rel)

@@ -6,9 +6,9 @@ Contact points: the Gauss points of the primary facets (QUAD4G4 / TRI3G3). Each 
 projected along its *current primary* normal ν onto the secondary surface (ray intersection,
 inside within ``search_tol``, facet facing the point, |g| ≤ ``search_radius``, a facet
 counting only if the strict intersection of :func:`.geometry.ray_intersect_strict` meets it;
-the nearest intersection wins — FEBio's largest gap is the opt-in
-``SlidingElastic.pick = "largest_gap"``, see below): q = x_p − g ν,
-g = ν·(x_p − q) + offset (> 0 = penetration).
+a point keeps its facet while its ray still meets it, else the intersection with the
+largest gap wins — FEBio's rules, see below): q = x_p − g ν, g = ν·(x_p − q) + offset
+(> 0 = penetration).
 A point is
 released (λ = 0, no contact) when it does not project, when g > search_radius (> 0), or —
 without ``tension`` — when λ + ε g < 0. Traction t = −⟨λ + ε g⟩ ν, integrated over the *current*
@@ -142,21 +142,20 @@ faceted cylinder) points near the cylinder's facet edges have rays that meet bot
 neighbouring facets within ``search_tol``; FEBio keeps the intersection with the larger gap
 (20 points at the first iterate, gaps 0.010301 vs 0.010264). With it co48's first three
 iterates equal FEBio's to every printed digit (R·R 1.374237e-02, 5.286946e-03, 2.179197e-03;
-before 1.374174e-02, 5.286712e-03), co34 moves from 2.5e-5 to 8e-8 of FEBio's displacements,
-kb11 from 7.8e-6 to 2.5e-9. *Strict intersection*: co47's step 1, iterate 8 has a line-search
-trial (s = 13.3) where two points per pass meet a strongly warped quad whose intersection
-takes Newton 5 corrections from the triangle start; FEBio treats them as not meeting that
-facet (they fall to a neighbour with gap −0.083 and are released, 78 instead of 80 points per
-pass in contact). With both rules co47's iterate 8 takes s = 0.098687 (FEBio 0.098693; 0.098933
-with the nearest-|g| rule) and co47 ends 2e-4 from FEBio (largest gap alone: 2.6e-3).
-
-Why the largest gap is not the default: the real knee (``openknee_samples/knee_tet_default``,
-tri3 facets, search_radius 3) then stalls at t = 0.995 (the residual stays at R·R ≈ 1e-3, energy
-and displacement converged: 5–40 points per search on a facet edge, within 0.007 of each other
-in g, switch facets between iterates) and stops with negative Jacobians; with the nearest
-intersection it reaches 1500 N in 16 steps. The strict test alone changes none of the
-reference results (nor the knee), so it is on; with the nearest rule co34 is 2.5e-5 from FEBio,
-kb11 7.8e-6, co47 2.4e-4 (in stresses), co40 47 (48) iterations.
+before 1.374174e-02, 5.286712e-03). *Strict intersection*: co47's step 1, iterate 8 has a
+line-search trial (s = 13.3) where two points per pass meet a strongly warped quad whose
+intersection takes Newton 5 corrections from the triangle start; FEBio treats them as not
+meeting that facet (they fall to a neighbour with gap −0.083 and are released, 78 instead of
+80 points per pass in contact). *Kept facet*: a point that has a facet keeps it while its ray
+still meets it (within ``search_tol``); only the others are searched for. The largest gap
+without the kept facet makes the real knee (``openknee_samples/knee_tet_default``, tri3
+facets) stall at t = 0.995: 5–40 points per search sit on facet edges and switch facets
+between iterates (R·R stays at 1e-3 with energy and displacement converged) until negative
+Jacobians stop it. Measured (``tools/parity_table.py``), nearest |g| → largest gap → largest
+gap + strict → all three: co34 2.5e-5 → 8e-8 → 8e-8 → 4.7e-7 of max |u|; kb11 7.8e-6 →
+2.5e-9 (all three rules); co40 47 → 48 (48) iterations; co47 2.4e-4 → 2.6e-3 → 2.0e-4 →
+2.2e-4 (stresses), 255 / 256 (243) iterations; co48 unchanged (6e-3); co07, co41, co44–co46
+unchanged; the knee 16 steps / 102 iterations with and without them.
 """
 from __future__ import annotations
 
@@ -187,9 +186,10 @@ class SlidingElastic(ContactInterface):
     }
 
     #: which intersection wins when a ray meets several facets (see the module docstring):
-    #: "nearest" (smallest |g|, the default) or "largest_gap" (FEBio's; co34, kb11 and co48's
-    #: first iterates match FEBio more closely, the knee sample stalls at 1500 N)
-    pick = "nearest"
+    #: "largest_gap" (FEBio's) or "nearest" (smallest |g|)
+    pick = "largest_gap"
+    #: a point keeps its facet while its ray still meets it (FEBio's; see the module docstring)
+    keep_facet = True
     #: the strict intersection test (:func:`.geometry.ray_intersect_strict`), FEBio's
     strict = True
 
@@ -229,6 +229,16 @@ class SlidingElastic(ContactInterface):
     def begin_increment(self, x, t):
         super().begin_increment(x, t)
         self._xprev = np.array(x, dtype=float, copy=True)
+        # the kept facets of a retried increment are those of the last converged one
+        if self._facet_committed is not None:
+            for p, f in zip(self.passes, self._facet_committed):
+                p.facet = np.array(f, copy=True)
+
+    def accept(self, x):
+        super().accept(x)
+        self._facet_committed = [np.array(p.facet, copy=True) for p in self.passes]
+
+    _facet_committed = None
 
     def _slip_tangent(self, p, act, x, nu, g):
         """FEBio's slip direction s₁ of the points ``act`` (unit, 0 where undefined): the
@@ -274,12 +284,7 @@ class SlidingElastic(ContactInterface):
         for p in self.passes:
             cloud = FacetCloud(x[p.M.conn4], p.M.is_tri, x[p.M.nodes])
             xp, nu = self._normals(p, x)
-            pairs = None
-            if not research:
-                idx = np.nonzero(p.facet >= 0)[0]
-                pairs = (idx, p.facet[idx])
-            facet, rs, g = ray_search(xp, nu, cloud, self.search_tol, R, pairs=pairs,
-                                      pick=self.pick, strict=self.strict)
+            facet, rs, g = self._project(p, xp, nu, cloud, research)
             g = g + self.offset
             found = facet >= 0
             if R > 0:
@@ -296,6 +301,27 @@ class SlidingElastic(ContactInterface):
                 self._friction_reference(p, iteration, engaged)
             changed |= p.refresh_blocks()
         return changed
+
+    def _project(self, p: Pass, xp, nu, cloud, research: bool):
+        """Facet, ρ and g of every point of pass ``p`` (facet −1: none). Without ``research``
+        (seg_up) only the current facets are tried; with it and :attr:`keep_facet` a point
+        keeps its current facet while its ray still meets it and the others are searched
+        for (:attr:`pick`, :attr:`strict`)."""
+        kw = dict(pick=self.pick, strict=self.strict)
+        R = self.search_radius
+        idx = np.nonzero(p.facet >= 0)[0]
+        if not research:
+            return ray_search(xp, nu, cloud, self.search_tol, R, pairs=(idx, p.facet[idx]),
+                              **kw)
+        if not self.keep_facet or len(idx) == 0:
+            return ray_search(xp, nu, cloud, self.search_tol, R, **kw)
+        facet, rs, g = ray_search(xp, nu, cloud, self.search_tol, R,
+                                  pairs=(idx, p.facet[idx]), **kw)
+        lost = np.nonzero(facet < 0)[0]
+        if len(lost):
+            f2, rs2, g2 = ray_search(xp[lost], nu[lost], cloud, self.search_tol, R, **kw)
+            facet[lost], rs[lost], g[lost] = f2, rs2, g2
+        return facet, rs, g
 
     def _tn(self, p: Pass):
         eps = p.eps * self._scale()
