@@ -304,3 +304,20 @@ def test_projection_keeps_a_facet_its_ray_still_meets(monkeypatch):
     p.facet = start.copy()
     ci.update(X, 2)
     np.testing.assert_array_equal(p.facet, fresh)
+
+
+def test_a_retried_increment_starts_from_the_converged_facets():
+    """The kept facets are part of the converged state: begin_increment (a retry) restores
+    the facets of the last accepted increment, not those of the failed attempt."""
+    X, blocks, prim, sec = two_blocks(pen=0.01)
+    comp, model, prob = make_setup(X, blocks, prim, sec, "sliding-elastic", {"penalty": 1.0})
+    ci = make_contact(comp, model, prob)
+    p = ci.passes[0]
+    ci.begin_increment(X, 0.5)
+    ci.update(X, 0)
+    ci.accept(X)
+    converged = p.facet.copy()
+    assert np.all(converged >= 0)
+    p.facet = np.where(converged > 0, converged - 1, -1)     # the failed attempt's facets
+    ci.begin_increment(X, 0.5)
+    np.testing.assert_array_equal(p.facet, converged)
