@@ -230,3 +230,26 @@ def test_strict_intersection_equals_plain_on_flat_facets(tri):
     assert (a[0] >= 0).sum() > 200
     np.testing.assert_array_equal(b[0] >= 0, a[0] >= 0)
     np.testing.assert_allclose(b[2], a[2], rtol=0, atol=1e-13)
+
+
+@pytest.mark.parametrize("kernels", ["numpy", "default"])
+def test_ray_search_finds_intersections_at_the_tolerance_corner_of_a_triangle(kernels,
+                                                                              monkeypatch):
+    """Beyond a vertex a triangle's tolerance region reaches (1 + 3 tol) times the vertex's
+    distance from the centroid (ρ = (−tol, −tol)); the pre-filter must keep such candidates
+    (the bound 1 + 2 tol did not)."""
+    if kernels == "numpy":
+        monkeypatch.setattr("febkit.mechanics.contact.search.compiled_available", lambda: False)
+    tol = 0.2
+    v = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.5, np.sqrt(3) / 2, 0.0]])
+    c = v.mean(axis=0)
+    cloud = FacetCloud(np.concatenate([v, v[2:]])[None], np.ones(1, bool))
+    y = c + (1 + 3 * tol - 1e-6) * (v[0] - c)          # just inside the tolerance region
+    x = (y + [0.0, 0.0, 0.1])[None]
+    nu = np.array([[0.0, 0.0, -1.0]])
+    for strict in (False, True):
+        f, rs, g = ray_search(x, nu, cloud, tol, 1.0, strict=strict)
+        assert f[0] == 0 and np.isclose(g[0], -0.1)
+        np.testing.assert_allclose(rs[0], [-tol, -tol], atol=1e-5)
+    out = (c + (1 + 3 * tol + 1e-3) * (v[0] - c) + [0.0, 0.0, 0.1])[None]
+    assert ray_search(out, nu, cloud, tol, 1.0)[0][0] == -1
