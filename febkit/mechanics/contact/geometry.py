@@ -222,6 +222,20 @@ def closest_point_on_facet(x: np.ndarray, xf: np.ndarray, is_tri: np.ndarray):
     return best_rs, q, np.sqrt(best_d2)
 
 
+def _ray_correction(x, nu, xf, is_tri, rs, g):
+    """Newton's correction Δ(ρ, g) (m, 3) for x − g ν − y(ρ) = 0 at (ρ, g), and whether the
+    system is singular (|det| ≤ 1e-10 |y,r × y,s|; the correction is then meaningless)."""
+    N, dN, _ = shape(rs, is_tri)
+    tau = tangents(xf, dN)
+    res = x - g[:, None] * nu - surface_point(xf, N)
+    Q = np.stack([tau[:, 0], tau[:, 1], nu], axis=-1)  # columns y,r  y,s  ν
+    det = np.linalg.det(Q)
+    nn = np.linalg.norm(np.cross(tau[:, 0], tau[:, 1]), axis=-1)
+    sing = np.abs(det) <= 1e-10 * nn
+    Qs = np.where(sing[:, None, None], np.eye(3), Q)
+    return np.linalg.solve(Qs, res[..., None])[..., 0], sing
+
+
 def ray_intersect(x: np.ndarray, nu: np.ndarray, xf: np.ndarray, is_tri: np.ndarray,
                   rs0=None, tol: float = 1e-12, maxiter: int = 30, g0=None):
     """Intersection of the lines x − g ν with the (extended) facets, pairwise.
@@ -244,17 +258,8 @@ def ray_intersect(x: np.ndarray, nu: np.ndarray, xf: np.ndarray, is_tri: np.ndar
     for _ in range(maxiter):
         if len(act) == 0:
             break
-        xa, na, fa, ta, ra, ga = x[act], nu[act], xf[act], is_tri[act], rs[act], g[act]
-        N, dN, _ = shape(ra, ta)
-        y = surface_point(fa, N)
-        tau = tangents(fa, dN)
-        res = xa - ga[:, None] * na - y
-        Q = np.stack([tau[:, 0], tau[:, 1], na], axis=-1)  # columns y,r  y,s  ν
-        det = np.linalg.det(Q)
-        nn = np.linalg.norm(np.cross(tau[:, 0], tau[:, 1]), axis=-1)
-        sing = np.abs(det) <= 1e-10 * nn
-        Qs = np.where(sing[:, None, None], np.eye(3), Q)
-        dz = np.linalg.solve(Qs, res[..., None])[..., 0]
+        ra, ga = rs[act], g[act]
+        dz, sing = _ray_correction(x[act], nu[act], xf[act], is_tri[act], ra, ga)
         step = np.linalg.norm(dz[:, :2], axis=-1)
         lim = np.minimum(1.0, 2.0 / np.maximum(step, 1e-300))
         rs[act] = np.clip(ra + lim[:, None] * dz[:, :2], -10.0, 10.0)
@@ -341,15 +346,7 @@ def ray_intersect_strict(x: np.ndarray, nu: np.ndarray, xf: np.ndarray, is_tri: 
     for _ in range(max_corrections):
         if len(act) == 0:
             break
-        N, dN, _ = shape(rs[act], is_tri[act])
-        fa, na = xf[act], nu[act]
-        tau = tangents(fa, dN)
-        res = x[act] - g[act, None] * na - surface_point(fa, N)
-        Q = np.stack([tau[:, 0], tau[:, 1], na], axis=-1)
-        det = np.linalg.det(Q)
-        nn = np.linalg.norm(np.cross(tau[:, 0], tau[:, 1]), axis=-1)
-        sing = np.abs(det) <= 1e-10 * nn
-        dz = np.linalg.solve(np.where(sing[:, None, None], np.eye(3), Q), res[..., None])[..., 0]
+        dz, sing = _ray_correction(x[act], nu[act], xf[act], is_tri[act], rs[act], g[act])
         rs[act] += dz[:, :2]
         g[act] += dz[:, 2]
         done = np.linalg.norm(dz, axis=-1) <= newton_tol
