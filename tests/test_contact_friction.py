@@ -105,7 +105,7 @@ def test_node_on_facet_sliding_force_is_mu_times_normal_force():
 
 
 def test_node_on_facet_sliding_with_febio_s_lagged_projection():
-    """FEBio's lagged re-projection of paired nodes (opt-in): sliding still carries μ times
+    """FEBio's lagged re-projection of paired nodes (the default): sliding still carries μ times
     the normal force, to the lag's size (2e-9 here)."""
     res, _, ci = solve("sliding-node-on-facet", drag=0.3, exact_projection=False)
     exact, _, _ = solve("sliding-node-on-facet", drag=0.3)
@@ -171,6 +171,22 @@ def test_node_on_facet_sticks_with_the_penalty_law():
     assert 0 < abs(F[0]) < MU * abs(F[2])
     assert F[0] == pytest.approx(-N2F["fric_penalty"] * np.sum(A_NODES * ux), rel=1e-6)
     assert 0 < np.sum(A_NODES * ux) < 0.25 * drag
+
+
+def test_node_on_facet_stick_under_a_tiny_drag_needs_the_exact_point():
+    """The lag of FEBio's re-projection (up to ~1e-5 in ρ) is a discontinuity of the residual:
+    with drag 0.002 and dtol 1e-3 the corrections must fall below ~2e-7, and the lagged
+    projection (default) stalls at max_refs in the first drag step, keeping the two converged
+    press steps; the exact closest point converges."""
+    from febkit.mechanics.contact.node_on_facet import SlidingNodeOnFacet
+    text, _ = block_on_flat("sliding-node-on-facet", 0.002, N2F)
+    res = febkit.solve(FebDocument.from_bytes(text.encode(), "fric.feb").to_model())
+    assert res.termination != "normal" and "max_refs" in res.error and "0.5" in res.error
+    assert len(res.states) >= 2 and res.states[-1].time == pytest.approx(1.0 / 3.0)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(SlidingNodeOnFacet, "lagged_projection", False)
+        res = febkit.solve(FebDocument.from_bytes(text.encode(), "fric.feb").to_model())
+    assert res.termination == "normal", res.error
 
 
 def test_sliding_elastic_sticks_below_the_cone():

@@ -16,19 +16,12 @@ FAST = {"co01", "co02", "co26", "co35", "co16", "co17", "co18", "co44", "co45", 
 #: Coulomb friction problems that still miss a tolerance (measured; see the docstrings of
 #: febkit.mechanics.contact.node_on_facet / sliding_elastic for what was matched)
 FRICTION_OFF = {
-    "co16": "396 vs 516 iterations (-23 %; displacements 5.2e-5, stresses 1.2e-4, 50 (50) "
-            "steps): equal to FEBio's iteration by iteration through step 22, then FEBio's "
-            "Newton iterations converge linearly (step 23: R·R 7.4e-16, 4.3e-16 where "
-            "febkit's fall quadratically to 2.4e-17, 1.3e-24) and need 7-17 iterations per "
-            "step where febkit needs 3-6; no friction point is within 2e-3 of the slip "
-            "threshold there. Within the 20 % on an earlier machine, so round-off moves it. "
-            "Cause found: FEBio's re-projection of a paired node lags (Newton stops without "
-            "applying a correction below |Δρ|² = 1e-10); with that (opt-in "
-            "lagged_projection) co16 makes 440 iterations and passes, co15 matches to 1e-12",
-    "co20": "stresses 3.8e-3 off (displacements 1.9e-4; node-on-facet augmented Lagrangian "
-            "two-pass friction, 53 vs 52 steps, 583 vs 569 iterations)",
-    "co21": "1.5e-2 of max |u| (node-on-facet augmented Lagrangian two-pass friction: the "
-            "auto time steps drift from FEBio's once the cylinder slides, 55 vs 54 steps)",
+    "co20": "stresses 3.6e-3 off (displacements 1.8e-4; node-on-facet augmented Lagrangian "
+            "two-pass friction, 53 vs 52 steps, 549 vs 569 iterations; the first iterate's "
+            "residual already differs: 5.328e-3 vs FEBio's 5.624e-3)",
+    "co21": "1.2e-2 of max |u| (node-on-facet augmented Lagrangian two-pass friction: an "
+            "augmentation norm of step 4 lands on the other side of the 0.01 tolerance, and "
+            "the auto time steps drift from FEBio's from there, 55 vs 54 steps)",
     "co48": "6e-3 of max |u|, 448 vs 540 iterations (sliding-elastic augmented Lagrangian "
             "two-pass friction: fewer augmentations than FEBio while pressing). With the "
             "opt-in largest-gap pick its first three iterates equal FEBio's to every printed "
@@ -80,20 +73,28 @@ def test_contact_matches_febio(name):
 
 @needs_shared
 @pytest.mark.parametrize("name", ["co16", pytest.param("co15", marks=pytest.mark.slow)])
-def test_node_on_facet_with_febio_s_lagged_projection(name, monkeypatch):
-    """The opt-in lagged re-projection (SlidingNodeOnFacet.lagged_projection): co15 follows
-    FEBio to 1e-12 (8e-9 with the exact closest point), co16 stalls where FEBio's Newton
-    does and meets the iteration tolerance (440 vs FEBio's 516; 396 with the exact point)."""
+def test_node_on_facet_lagged_projection_is_febio_s(name, monkeypatch):
+    """The lagged re-projection (SlidingNodeOnFacet.lagged_projection, default) is FEBio's:
+    co15 follows FEBio to 1e-12 (8e-9 with the exact closest point), and co16's Newton
+    stalls where FEBio's does (440 iterations, FEBio 516; 396 with the exact point, -23 %:
+    outside the 20 %). co16 with the exact point is equal to FEBio iterate by iterate through
+    step 22; after that FEBio's Newton converges linearly (step 23: R·R 7.4e-16, 4.3e-16)
+    where the exact point's converges quadratically (2.4e-17, 1.3e-24)."""
     from febkit.mechanics.contact.node_on_facet import SlidingNodeOnFacet
-    monkeypatch.setattr(SlidingNodeOnFacet, "lagged_projection", True)
+    assert SlidingNodeOnFacet.lagged_projection is True
     c = compare(name, SHARED)
     assert c.termination == "normal", c.error
     assert c.steps == c.steps_ref
     if name == "co15":
         assert c.du_rel <= 1e-11 and c.ds_rel <= 1e-11 and c.iters == c.iters_ref
+        monkeypatch.setattr(SlidingNodeOnFacet, "lagged_projection", False)
+        assert compare(name, SHARED).du_rel > 1e-10        # the exact point: 8e-9
     else:
         assert c.du_rel <= 1e-3 and c.ds_rel <= 1e-3
         assert abs(c.iters - c.iters_ref) <= 0.2 * c.iters_ref, (c.iters, c.iters_ref)
+        monkeypatch.setattr(SlidingNodeOnFacet, "lagged_projection", False)
+        exact = compare(name, SHARED)
+        assert exact.iters < c.iters, (exact.iters, c.iters)   # 396: quadratic after step 22
 
 
 @needs_shared

@@ -133,13 +133,16 @@ class SlidingNodeOnFacet(ClosestPointInterface):
         "search_radius": 0.0, "update_penalty": 0,
     }
 
-    #: FEBio's lagged re-projection of paired nodes (:func:`warm_projection`), opt-in: co15
-    #: then follows FEBio to 9e-13 instead of 8e-9 and co16's Newton stalls where FEBio's does
-    #: (440 instead of 396 iterations, FEBio 516), but a block stuck on a flat under a tiny
-    #: drag (tests/test_contact_friction.py, drag 0.002) no longer converges (max_refs at
-    #: t = 0.5; 44 iterations with the exact point) — whether FEBio fails there too is not
-    #: known here. False (default): the exact closest point, whose residual is smooth
-    lagged_projection = False
+    #: FEBio's lagged re-projection of paired nodes (:func:`warm_projection`, default): Newton
+    #: from the previous ρ stops without applying a correction below |Δρ|² = 1e-10, so a
+    #: paired node's projection lags by up to ~1e-5 in ρ. It is what FEBio computes: co15
+    #: follows FEBio to 8e-13 instead of 8e-9, co02 to 2e-9 instead of 2e-6, and co16's Newton
+    #: stalls where FEBio's does (440 iterations, FEBio 516; 396 with the exact point). The
+    #: lag is a discontinuity of the residual: a block stuck on a flat under a tiny drag
+    #: (tests/test_contact_friction.py, drag 0.002 with dtol 1e-3) then stalls at max_refs
+    #: where the exact point converges in 44 iterations. False: the exact closest point,
+    #: whose residual is smooth (set ``SlidingNodeOnFacet.lagged_projection = False``)
+    lagged_projection = True
 
     #: a gap within this fraction of the secondary facet's size is round-off: the node touches
     touch_tol = 1e-12
