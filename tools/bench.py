@@ -106,7 +106,7 @@ def throughput(ne_target: int = 100_000, runs: int = 5) -> dict:
     mat = create_material("Mooney-Rivlin", {"c1": 1.0, "c2": 0.1, "k": 100.0}, "bench")
     t0 = time.perf_counter()
     dom = make_domain(mat, "hex8", X[conn])
-    dom.reuse_stiffness_buffer = True                  # as the solver's domains do
+    dom.reuse_output_buffers = True                  # as the solver's domains do
     lm = (3 * conn[:, :, None] + np.arange(3)).reshape(len(conn), -1)
     pat = SparsePattern.from_elements([lm], n=3 * len(X))
     t_setup = time.perf_counter() - t0

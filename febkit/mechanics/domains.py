@@ -160,11 +160,13 @@ class ElasticSolidDomain:
     #: use the fused numba kernel (febkit.mechanics.kernels) when it supports the material:
     #: None = automatic, False = always the numpy reference implementation below
     use_kernels = None
-    #: keep one stiffness array and overwrite it at every evaluation with ``stiffness=True``
-    #: (the returned ``Ke`` is then only valid until the next such call). The solver sets
-    #: it: a reformation no longer allocates and first-touches a fresh (ne, 3nn, 3nn) array.
-    reuse_stiffness_buffer = False
-    _Ke_buffer = None
+    #: keep one array per kernel output (fe, Ke, σ, J) and overwrite it at every evaluation
+    #: (the returned arrays are then only valid until the next call). The solver sets it: an
+    #: evaluation no longer allocates and first-touches fresh arrays — on the 100k-element
+    #: hex8 benchmark the kernel otherwise spent 12 % of its time in the OS zeroing pages of
+    #: the new σ (57 MB) and fe (19 MB), and a reformation a new 0.46 GB Ke.
+    reuse_output_buffers = False
+    _buffers = None
 
     def __init__(self, material: ElasticMaterial, element_type: ElementType | str,
                  X: np.ndarray, a0: np.ndarray | None = None, chunk: int = DEFAULT_CHUNK):
@@ -289,12 +291,13 @@ class ElasticSolidDomain:
         if a0 is None and getattr(self.material, "has_fiber", False):
             a0 = np.asarray(self.material.fiber, dtype=float).reshape(1, 1, 3)
         lam = self.lam if self.three_field else self.V
+        reuse = self.reuse_output_buffers
+        if reuse and self._buffers is None:
+            self._buffers = {}
         fe, Ke, sigma, J, Jbar, p = kernels.evaluate_block(
             code, params, et.dN, et.weights, self.J0inv, self.detJ0, self.V,
             np.ascontiguousarray(x), a0, lam, self.three_field, stiffness,
-            Ke_out=self._Ke_buffer if self.reuse_stiffness_buffer else None)
-        if stiffness and self.reuse_stiffness_buffer:
-            self._Ke_buffer = Ke
+            buffers=self._buffers if reuse else None)
         bad = np.nonzero(~(J > 0.0).all(axis=1))[0]
         if len(bad):
             raise NegativeJacobian(bad, "current", np.fmin.reduce(J[bad], axis=1), ~(J[bad] > 0.0))

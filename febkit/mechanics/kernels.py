@@ -98,24 +98,28 @@ def available() -> bool:
 
 
 def evaluate_block(code, params, dN, w, J0inv, detJ0, V, x, a0, lam, three_field, stiffness,
-                   Ke_out=None):
+                   buffers=None):
     """Run the fused kernel. Returns ``(fe, Ke or None, sigma, J, Jbar, p)`` (Jbar/p are
-    (ne,) arrays, meaningful for the three-field domain only). ``Ke_out``: an (ne, 3nn, 3nn)
-    float64 array to write the stiffness into (saves allocating — and the kernel first
-    touching — a fresh ~0.5 GB array per reformation on a 100k-element block)."""
+    (ne,) arrays, meaningful for the three-field domain only). ``buffers``: a dict in which
+    the fe, Ke, sigma and J arrays are kept and reused by the next call with the same
+    shapes (saves allocating — and the kernel first touching — ~0.5 GB per reformation on
+    a 100k-element block); the arrays returned are then overwritten by that call."""
     fn = _STATE["fn"]
     ne, nn, _ = x.shape
     nq = dN.shape[0]
-    fe = np.empty((ne, 3 * nn))
-    if not stiffness:
-        Ke = np.empty((1, 1, 1))
-    elif (Ke_out is not None and Ke_out.shape == (ne, 3 * nn, 3 * nn)
-          and Ke_out.dtype == np.float64 and Ke_out.flags.c_contiguous):
-        Ke = Ke_out
-    else:
-        Ke = np.empty((ne, 3 * nn, 3 * nn))
-    sigma = np.empty((ne, nq, 3, 3))
-    J = np.empty((ne, nq))
+
+    def out(name, shape):
+        a = buffers.get(name) if buffers is not None else None
+        if a is None or a.shape != shape:
+            a = np.empty(shape)
+            if buffers is not None:
+                buffers[name] = a
+        return a
+
+    fe = out("fe", (ne, 3 * nn))
+    Ke = out("Ke", (ne, 3 * nn, 3 * nn)) if stiffness else np.empty((1, 1, 1))
+    sigma = out("sigma", (ne, nq, 3, 3))
+    J = out("J", (ne, nq))
     Jbar = np.empty(ne)
     p = np.empty(ne)
     if a0 is None:

@@ -154,8 +154,9 @@ class Problem:
             try:
                 domain = make_domain(material, et, self.X[b.conn], three_field=three_field,
                                      a0=a0, **aug)
-                # the system uses each Ke at once (assembly, F_d), so one buffer suffices
-                domain.reuse_stiffness_buffer = True
+                # the system uses each result at once (fe summed, Ke assembled and condensed
+                # before the next evaluation), so one set of buffers suffices
+                domain.reuse_output_buffers = True
             except NegativeJacobian as e:
                 eid = int(b.ids[e.elements[0]])
                 raise FebError(f"element {eid} of domain '{b.name}' is inverted or degenerate "
