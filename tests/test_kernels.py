@@ -123,3 +123,33 @@ def test_parameters_are_read_at_each_call():
     a, b = fast.evaluate(x), ref.evaluate(x)
     assert _rel(a.fe, b.fe) < 1e-12 and _rel(a.Ke, b.Ke) < 1e-12
     assert _rel(before.fe, a.fe) > 1e-3
+
+
+@pytest.mark.parametrize("name,key,three", [("hex8", "mr", True), ("hex8", "ti", False),
+                                            ("tet10", "og", False), ("penta6", "nh", False)])
+def test_kernel_batches_are_independent_lanes(name, key, three):
+    """The kernel evaluates 64 elements side by side (``_kernels_numba._BATCH``): each
+    element's fe, Ke, σ must not depend on its batch or lane — the results for the elements
+    of a block (two full batches and a partial one) in permuted order are the permuted
+    results, bit for bit."""
+    from febkit.mechanics import _kernels_numba as nb
+    rng = np.random.default_rng(5)
+    ne = 2 * nb._BATCH + 21
+    et = ELEMENTS[name]
+    X = et.nodes[None].repeat(ne, axis=0) + 0.03 * rng.standard_normal((ne, et.nn, 3))
+    a0 = rng.standard_normal((ne, 3)) if key == "ti" else None
+    d = make_domain(create_material(*MATS[key], "test"), name, X, three_field=three, a0=a0)
+    x = X @ (np.eye(3) + 0.05 * rng.standard_normal((3, 3))).T + 0.01 * rng.standard_normal(X.shape)
+    code, params = d._kernel_spec()
+    fib = np.zeros((1, 1, 3)) if d.a0 is None else d.a0
+    lam = d.lam if three else d.V
+
+    def run(idx):
+        f = fib if fib.shape[0] == 1 else fib[idx]
+        return kernels.evaluate_block(code, params, et.dN, et.weights, d.J0inv[idx],
+                                      d.detJ0[idx], d.V[idx], x[idx], f, lam[idx], three, True)
+
+    perm = rng.permutation(ne)
+    r, rp = run(np.arange(ne)), run(perm)
+    for a, b in zip(rp[:4], r[:4]):                    # fe, Ke, σ, J
+        assert np.array_equal(a, b[perm])
