@@ -445,9 +445,10 @@ def material_point(code, mp, F, a0, sig, D, stiff, pointwise_p, S3, v6):
 
 #: elements per parallel work item of :func:`kernel`, evaluated side by side: every array
 #: of the batch holds the element index innermost, so the loops over it vectorise (AVX2)
-#: while each element's arithmetic stays the scalar sequence of before, bit for bit. 64:
-#: shorter batches leave the vector loops' set-up costs dominant, longer ones leave the
-#: stiffness batch (24·24·64 doubles for hex8) out of the L2 cache.
+#: while each element's arithmetic stays the scalar sequence of before, bit for bit. 64: on
+#: the node-block loop alone 8 and 16 elements were 3x and 2x slower (the vector loops'
+#: set-up dominates), 128 and 256 10-20 % slower (the hex8 stiffness batch, 24·24·64
+#: doubles, is 295 kB, about the L2 cache); in the whole kernel 32-128 measure the same.
 _BATCH = 64
 #: the Voigt indices of (i, 0), (i, 1), (i, 2) for i = 0, 1, 2: the rows of the Voigt B
 #: holding ∇N (row i of a node's 3 × 6 Bᵀ)
@@ -461,8 +462,9 @@ def kernel(code, mp, dN, w, J0inv, detJ0, V, x, a0, lam, three_field, stiff,
            fe, Ke, sigma, Jout, Jbar, pout):
     """Internal force, stiffness (Bᵀ D B + geometric + three-field dilatational term),
     Cauchy stress and J of ``ne`` elements; the 3·nn × 3·nn stiffness is built in its node
-    blocks a ≤ b and mirrored (Bonet & Wood, Nonlinear Continuum Mechanics for FE Analysis,
-    §7.4 and §8.4 for the mean-dilatation terms). Batch arrays are flat and indexed with
+    blocks a ≤ b and mirrored (Bonet & Wood, Nonlinear Continuum Mechanics for Finite
+    Element Analysis: the constitutive and initial-stress tangent and the mean-dilatation
+    method). Batch arrays are flat and indexed with
     unsigned offsets (``U``): numba's negative-index wraparound of a signed offset would
     keep LLVM from vectorising the loops over the batch."""
     ne, nn = x.shape[0], x.shape[1]
