@@ -53,7 +53,8 @@ def cmd_convert(args) -> int:
 def cmd_solve(args) -> int:
     from .solver.run import solve_file
     return solve_file(args.file, log=args.o, plot=args.p, vtu=args.vtu,
-                      linear_solver=args.linear_solver, quiet=args.silent)
+                      linear_solver=args.linear_solver, quiet=args.silent,
+                      exact_projection=args.exact_projection)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -79,6 +80,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--vtu", metavar="PVD", help="also write VTU files + a .pvd index")
     s.add_argument("--linear-solver", default="auto", choices=["auto", "pardiso", "scipy"])
     s.add_argument("--silent", action="store_true", help="no progress lines")
+    s.add_argument("--exact-projection", action="store_true",
+                   help="sliding-node-on-facet: project paired nodes exactly instead of with "
+                        "FEBio's lag (a smooth residual; may converge where FEBio stalls, "
+                        "and no longer reproduces FEBio's iterations)")
     s.set_defaults(func=cmd_solve)
 
     for mod, fn in EXTENSIONS:

@@ -177,16 +177,28 @@ def test_node_on_facet_stick_under_a_tiny_drag_needs_the_exact_point():
     """The lag of FEBio's re-projection (up to ~1e-5 in ρ) is a discontinuity of the residual:
     with drag 0.002 and dtol 1e-3 the corrections must fall below ~2e-7, and the lagged
     projection (default) stalls at max_refs in the first drag step, keeping the two converged
-    press steps; the exact closest point converges."""
-    from febkit.mechanics.contact.node_on_facet import SlidingNodeOnFacet
+    press steps; the exact closest point (``solve(..., exact_projection=True)``, the CLI's
+    ``--exact-projection``) converges."""
+    from febkit.cli import build_parser
     text, _ = block_on_flat("sliding-node-on-facet", 0.002, N2F)
     res = febkit.solve(FebDocument.from_bytes(text.encode(), "fric.feb").to_model())
     assert res.termination != "normal" and "max_refs" in res.error and "0.5" in res.error
     assert len(res.states) >= 2 and res.states[-1].time == pytest.approx(1.0 / 3.0)
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(SlidingNodeOnFacet, "lagged_projection", False)
-        res = febkit.solve(FebDocument.from_bytes(text.encode(), "fric.feb").to_model())
+    res = febkit.solve(FebDocument.from_bytes(text.encode(), "fric.feb").to_model(),
+                       exact_projection=True)
     assert res.termination == "normal", res.error
+    assert build_parser().parse_args(["solve", "m.feb", "--exact-projection"]).exact_projection
+
+
+def test_cli_names_the_exact_projection_when_node_on_facet_stalls(tmp_path, capsys):
+    from febkit.cli import main
+    text, _ = block_on_flat("sliding-node-on-facet", 0.002, N2F)
+    f = tmp_path / "stick.feb"
+    f.write_text(text)
+    assert main(["solve", str(f), "--silent"]) != 0
+    err = capsys.readouterr().err
+    assert "max_refs" in err and "--exact-projection may converge" in err
+    assert main(["solve", str(f), "--silent", "--exact-projection"]) == 0
 
 
 def test_sliding_elastic_sticks_below_the_cone():

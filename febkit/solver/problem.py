@@ -88,8 +88,11 @@ class Curves:
 class Problem:
     """Everything fixed over the analysis: mesh, domains, curves."""
 
-    def __init__(self, model: Model, linear_solver: str = "auto"):
+    def __init__(self, model: Model, linear_solver: str = "auto", exact_projection: bool = False):
         self.model = model
+        #: sliding-node-on-facet: the exact closest point instead of FEBio's lagged
+        #: re-projection of paired nodes (SlidingNodeOnFacet.lagged_projection)
+        self.exact_projection = bool(exact_projection)
         self.mesh = model.mesh
         self.X = np.asarray(model.mesh.coords, dtype=float)
         self.nn = len(self.X)
@@ -347,6 +350,8 @@ def step_bcs(problem: Problem, comps, t_start: float = 0.0, t_end: float = 1.0) 
                                              " is not supported by febkit's solver yet",
                                              file=src) from None
                 iface = problem.contacts[id(c)] = make_contact(c, model, problem)
+                if problem.exact_projection and hasattr(iface, "lagged_projection"):
+                    iface.lagged_projection = False
             active.append(iface)
         elif c.tag == "bc" and c.type == "zero displacement":
             nodes = node_set_indices(model, c.refs["node_set"])

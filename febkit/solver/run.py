@@ -196,11 +196,13 @@ class _Driver:
 
 
 def solve(model, log=None, data_dir=None, linear_solver="auto", progress=False,
-          on_state=None) -> Results:
+          on_state=None, exact_projection=False) -> Results:
     """Solve a Model (or a .feb path / FebDocument) → :class:`~febkit.results.results.Results`.
 
     log : path of the main log (None: no log). data_dir : where ``<logfile file=…>`` data files
-    go (default: next to the input, or the working directory). A run that stops early returns
+    go (default: next to the input, or the working directory). exact_projection:
+    sliding-node-on-facet projects paired nodes exactly (a smooth residual) instead of with
+    FEBio's lag (the default, which reproduces FEBio's iterations). A run that stops early returns
     the converged states with ``termination == "error"`` and ``error`` saying where and why.
     """
     from ..febio.document import FebDocument, read
@@ -209,7 +211,7 @@ def solve(model, log=None, data_dir=None, linear_solver="auto", progress=False,
     elif isinstance(model, FebDocument):
         model = model.to_model()
     t0 = _time.perf_counter()
-    problem = Problem(model, linear_solver=linear_solver)
+    problem = Problem(model, linear_solver=linear_solver, exact_projection=exact_projection)
     base = Path(data_dir) if data_dir else (Path(model.source).parent if model.source else Path("."))
     mlog = MainLog(log, progress)
     records = [DataRecord(r, i + 1, model, base, model.source)
@@ -344,7 +346,8 @@ def _write_summary(mlog, res, nsteps, t_linear=0.0):
         mlog.write(f"\n E R R O R   T E R M I N A T I O N\n\n {res.error}\n")
 
 
-def solve_file(path, log=None, plot=None, vtu=None, linear_solver="auto", quiet=False) -> int:
+def solve_file(path, log=None, plot=None, vtu=None, linear_solver="auto", quiet=False,
+               exact_projection=False) -> int:
     """CLI entry. Outputs default next to the input as FEBio's do (model.log, model.xplt); a
     failed run keeps the converged states in all of them and raises one FebError line."""
     import warnings
@@ -360,6 +363,7 @@ def solve_file(path, log=None, plot=None, vtu=None, linear_solver="auto", quiet=
         writers = make_writers(model, plot=plot, vtu=vtu)
         try:
             res = solve(model, log=log, linear_solver=linear_solver, progress=not quiet,
+                        exact_projection=exact_projection,
                         on_state=writers.write_state)
         finally:
             writers.close()
@@ -367,8 +371,16 @@ def solve_file(path, log=None, plot=None, vtu=None, linear_solver="auto", quiet=
         print(f"febkit: warning: {w.message}", file=sys.stderr)
     outputs = ", ".join(str(p) for p in (log, plot, vtu) if p)
     if res.termination != "normal":
+        hint = ""
+        comps = list(model.components) + [c for st in model.steps
+                                           for c in getattr(st, "components", ())]
+        lagged = any(c.section == "Contact" and c.type in ("sliding-node-on-facet",
+                                                            "sliding_with_gaps") for c in comps)
+        if lagged and not exact_projection and "max_refs" in (res.error or ""):
+            hint = (" (sliding-node-on-facet re-projects paired nodes with FEBio's lag; "
+                    "--exact-projection may converge)")
         raise FebError(f"solve stopped: {res.error}; {res.time_steps} converged time steps "
-                       f"kept in {outputs}", file=str(path))
+                       f"kept in {outputs}{hint}", file=str(path))
     if not quiet:
         print(f"N O R M A L   T E R M I N A T I O N: {res.time_steps} time steps, "
               f"{res.iterations} iterations, {res.wall_time:.2f} s; wrote {outputs}")
