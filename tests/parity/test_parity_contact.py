@@ -43,8 +43,15 @@ KNOWN_OFF = {
             "x86-64 with the numba kernels), or 348 and ds 1.5e-3 (a near-miss displacement "
             "test at step 8)",
     "co38": "7e-3 of max |u|, 14 (14) steps, 81 vs 84 iterations (sliding-elastic augmented "
-            "Lagrangian: the surfaces start exactly touching, 80 points per contact with "
-            "|g| < 1e-15; which of them FEBio counts as penetrating is round-off)",
+            "Lagrangian, Ogden unconstrained billet between rigid dies; the surfaces start "
+            "exactly touching, 80 points per contact with |g| < 1e-15). Both runs fail step 1 "
+            "four times (negative Jacobians) and converge at t = 0.0333, but the very first "
+            "residual already differs: R·R 4.153e-7 vs FEBio's 8.375e-8 (a ratio of 0.2016). "
+            "Scaling the penalty by 0.449 matches that number, but not the first iterate's "
+            "residual (7.8e-7 vs 5.86e-6). Consistent with FEBio counting about a fifth of "
+            "the touching points as active at t = 0 (by the round-off sign of their gaps), "
+            "if the dies' first motion reaches the residual through those points' contact "
+            "stiffness; not verified",
 }
 
 
