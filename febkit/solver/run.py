@@ -202,8 +202,9 @@ def solve(model, log=None, data_dir=None, linear_solver="auto", progress=False,
     log : path of the main log (None: no log). data_dir : where ``<logfile file=…>`` data files
     go (default: next to the input, or the working directory). exact_projection:
     sliding-node-on-facet projects paired nodes exactly (a smooth residual) instead of with
-    FEBio's lag (the default, which reproduces FEBio's iterations). A run that stops early returns
-    the converged states with ``termination == "error"`` and ``error`` saying where and why.
+    FEBio's lag (the default, which reproduces FEBio's iterations). A run that stops early
+    returns the converged states with ``termination == "error"`` and ``error`` saying where
+    and why.
     """
     from ..febio.document import FebDocument, read
     if isinstance(model, (str, Path)):
