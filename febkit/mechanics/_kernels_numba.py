@@ -464,8 +464,21 @@ def kernel(code, mp, dN, w, J0inv, detJ0, V, x, a0, lam, three_field, stiff,
     Cauchy stress and J of ``ne`` elements; the 3·nn × 3·nn stiffness is built in its node
     blocks a ≤ b and mirrored (Bonet & Wood, Nonlinear Continuum Mechanics for Finite
     Element Analysis: the constitutive and initial-stress tangent and the mean-dilatation
-    method). Batch arrays are flat and indexed with
-    unsigned offsets (``U``): numba's negative-index wraparound of a signed offset would
+    method), in parallel over batches of ``_BATCH`` elements (:func:`_batch`)."""
+    ne = x.shape[0]
+    nbatch = (ne + _BATCH - 1) // _BATCH
+    for ib in prange(nbatch):
+        _batch(ib * _BATCH, code, mp, dN, w, J0inv, detJ0, V, x, a0, lam, three_field, stiff,
+               fe, Ke, sigma, Jout, Jbar, pout)
+
+
+@njit(**opts)
+def _batch(e0, code, mp, dN, w, J0inv, detJ0, V, x, a0, lam, three_field, stiff,
+           fe, Ke, sigma, Jout, Jbar, pout):
+    """Elements e0 … e0 + _BATCH − 1 of :func:`kernel`. A function of its own: with the
+    batch written out inside the parallel loop, numba's parfor analysis took the first
+    compilation from 29 to 42 s (no difference in speed). Batch arrays are flat and indexed
+    with unsigned offsets (``U``): numba's negative-index wraparound of a signed offset would
     keep LLVM from vectorising the loops over the batch."""
     ne, nn = x.shape[0], x.shape[1]
     nq = dN.shape[0]
@@ -473,237 +486,234 @@ def kernel(code, mp, dN, w, J0inv, detJ0, V, x, a0, lam, three_field, stiff,
     pp = 1 if a0.shape[0] > 1 else 0          # per-point fibres, or one for all
     NB = _BATCH
     B = U(NB)
-    nbatch = (ne + NB - 1) // NB
-    for ib in prange(nbatch):
-        e0 = ib * NB
-        nl = min(NB, ne - e0)
-        L = U(nl)
-        xb = np.empty(nd * NB)                # [(3a + i)·NB + l]
-        Jt = np.empty(9 * NB)                 # [(3i + k)·NB + l]
-        Ji = np.empty(9 * NB)
-        J0 = np.empty(9 * NB)
-        det = np.empty(NB)
-        Gb = np.empty(nq * nd * NB)           # ∂N_a/∂x_j at point q: [(q·nd + 3a + j)·NB + l]
-        Fb = np.empty(nq * 9 * NB)            # [(9q + 3i + j)·NB + l]
-        dvb = np.empty(nq * NB)
-        sb = np.empty(9 * NB)                 # σ (with the three-field pressure)
-        Db = np.empty(36 * NB)                # c in Voigt form
-        Xb = np.empty(18 * NB)                # (D·B_b)[I, k]·dv: [(6k + I)·NB + l]
-        Tb = np.empty(3 * NB)                 # σ·∇N_b dv
-        geo = np.empty(NB)
-        dq = np.empty(NB)
-        feb = np.empty(nd * NB)
-        Kb = np.empty(nd * nd * NB)           # [(r·nd + c)·NB + l], node blocks a ≤ b
-        gv = np.empty(nd * NB)
-        pbar = np.zeros(NB)
-        kdil = np.zeros(NB)
-        Fq = np.empty((3, 3))
-        sig = np.empty((3, 3))
-        D = np.empty((6, 6))
-        S3 = np.empty((5, 3, 3))
-        v6 = np.empty((4, 6))
+    nl = min(NB, ne - e0)
+    L = U(nl)
+    xb = np.empty(nd * NB)                # [(3a + i)·NB + l]
+    Jt = np.empty(9 * NB)                 # [(3i + k)·NB + l]
+    Ji = np.empty(9 * NB)
+    J0 = np.empty(9 * NB)
+    det = np.empty(NB)
+    Gb = np.empty(nq * nd * NB)           # ∂N_a/∂x_j at point q: [(q·nd + 3a + j)·NB + l]
+    Fb = np.empty(nq * 9 * NB)            # [(9q + 3i + j)·NB + l]
+    dvb = np.empty(nq * NB)
+    sb = np.empty(9 * NB)                 # σ (with the three-field pressure)
+    Db = np.empty(36 * NB)                # c in Voigt form
+    Xb = np.empty(18 * NB)                # (D·B_b)[I, k]·dv: [(6k + I)·NB + l]
+    Tb = np.empty(3 * NB)                 # σ·∇N_b dv
+    geo = np.empty(NB)
+    dq = np.empty(NB)
+    feb = np.empty(nd * NB)
+    Kb = np.empty(nd * nd * NB)           # [(r·nd + c)·NB + l], node blocks a ≤ b
+    gv = np.empty(nd * NB)
+    pbar = np.zeros(NB)
+    kdil = np.zeros(NB)
+    Fq = np.empty((3, 3))
+    sig = np.empty((3, 3))
+    D = np.empty((6, 6))
+    S3 = np.empty((5, 3, 3))
+    v6 = np.empty((4, 6))
+    for l in range(nl):
+        for a in range(nn):
+            for i in range(3):
+                xb[(3 * a + i) * NB + l] = x[e0 + l, a, i]
+    # kinematics at all points
+    vsum = np.zeros(NB)
+    for q in range(nq):
+        for i in range(3):
+            for k in range(3):
+                o = U((3 * i + k) * NB)
+                for l in range(L):
+                    Jt[o + l] = 0.0
+                for a in range(nn):
+                    ox = U((3 * a + i) * NB)
+                    dNk = dN[q, a, k]
+                    for l in range(L):
+                        Jt[o + l] += xb[ox + l] * dNk
         for l in range(nl):
-            for a in range(nn):
-                for i in range(3):
-                    xb[(3 * a + i) * NB + l] = x[e0 + l, a, i]
-        # kinematics at all points
-        vsum = np.zeros(NB)
-        for q in range(nq):
+            for t in range(9):
+                J0[t * NB + l] = J0inv[e0 + l, q, t // 3, t % 3]
+        # the inverse Jacobian by cofactors (as inv3)
+        for l in range(L):
+            A00, A01, A02 = Jt[l], Jt[B + l], Jt[U(2) * B + l]
+            A10, A11, A12 = Jt[U(3) * B + l], Jt[U(4) * B + l], Jt[U(5) * B + l]
+            A20, A21, A22 = Jt[U(6) * B + l], Jt[U(7) * B + l], Jt[U(8) * B + l]
+            o00 = A11 * A22 - A12 * A21
+            o01 = A02 * A21 - A01 * A22
+            o02 = A01 * A12 - A02 * A11
+            o10 = A12 * A20 - A10 * A22
+            o11 = A00 * A22 - A02 * A20
+            o12 = A02 * A10 - A00 * A12
+            o20 = A10 * A21 - A11 * A20
+            o21 = A01 * A20 - A00 * A21
+            o22 = A00 * A11 - A01 * A10
+            d = A00 * o00 + A01 * o10 + A02 * o20
+            det[l] = d
+            Ji[l], Ji[B + l], Ji[U(2) * B + l] = o00 / d, o01 / d, o02 / d
+            Ji[U(3) * B + l], Ji[U(4) * B + l], Ji[U(5) * B + l] = o10 / d, o11 / d, o12 / d
+            Ji[U(6) * B + l], Ji[U(7) * B + l], Ji[U(8) * B + l] = o20 / d, o21 / d, o22 / d
+        for a in range(nn):
+            d0, d1, d2 = dN[q, a, 0], dN[q, a, 1], dN[q, a, 2]
+            for j in range(3):
+                o = U((q * nd + 3 * a + j) * NB)
+                j0, j1, j2 = U(j) * B, U(3 + j) * B, U(6 + j) * B
+                for l in range(L):
+                    Gb[o + l] = d0 * Ji[j0 + l] + d1 * Ji[j1 + l] + d2 * Ji[j2 + l]
+        # F = Jt · J0inv
+        for i in range(3):
+            for j in range(3):
+                o = U((9 * q + 3 * i + j) * NB)
+                a0o, a1o, a2o = U(3 * i) * B, U(3 * i + 1) * B, U(3 * i + 2) * B
+                b0o, b1o, b2o = U(j) * B, U(3 + j) * B, U(6 + j) * B
+                for l in range(L):
+                    Fb[o + l] = (Jt[a0o + l] * J0[b0o + l] + Jt[a1o + l] * J0[b1o + l]
+                                 + Jt[a2o + l] * J0[b2o + l])
+        wq = w[q]
+        oq = U(q * NB)
+        for l in range(L):
+            dvb[oq + l] = det[l] * wq
+            vsum[l] += dvb[oq + l]
+        for l in range(nl):
+            Jout[e0 + l, q] = det[l] / detJ0[e0 + l, q]
+    if three_field:
+        for l in range(nl):
+            e = e0 + l
+            Jb = vsum[l] / V[e]
+            pU, d2U = volumetric(int(mp[8]), mp[7], Jb)
+            pbar[l] = lam[e] / Jb + pU
+            Jbar[e] = Jb
+            pout[e] = pbar[l]
+    for t in range(nd * NB):
+        feb[t] = 0.0
+    if stiff:
+        for t in range(nd * nd * NB):
+            Kb[t] = 0.0
+    for q in range(nq):
+        oq = U(q * NB)
+        # the material at each element's point q (scalar), into the batch
+        for l in range(nl):
+            e = e0 + l
             for i in range(3):
-                for k in range(3):
-                    o = U((3 * i + k) * NB)
-                    for l in range(L):
-                        Jt[o + l] = 0.0
-                    for a in range(nn):
-                        ox = U((3 * a + i) * NB)
-                        dNk = dN[q, a, k]
-                        for l in range(L):
-                            Jt[o + l] += xb[ox + l] * dNk
-            for l in range(nl):
-                for t in range(9):
-                    J0[t * NB + l] = J0inv[e0 + l, q, t // 3, t % 3]
-            # the inverse Jacobian by cofactors (as inv3)
-            for l in range(L):
-                A00, A01, A02 = Jt[l], Jt[B + l], Jt[U(2) * B + l]
-                A10, A11, A12 = Jt[U(3) * B + l], Jt[U(4) * B + l], Jt[U(5) * B + l]
-                A20, A21, A22 = Jt[U(6) * B + l], Jt[U(7) * B + l], Jt[U(8) * B + l]
-                o00 = A11 * A22 - A12 * A21
-                o01 = A02 * A21 - A01 * A22
-                o02 = A01 * A12 - A02 * A11
-                o10 = A12 * A20 - A10 * A22
-                o11 = A00 * A22 - A02 * A20
-                o12 = A02 * A10 - A00 * A12
-                o20 = A10 * A21 - A11 * A20
-                o21 = A01 * A20 - A00 * A21
-                o22 = A00 * A11 - A01 * A10
-                d = A00 * o00 + A01 * o10 + A02 * o20
-                det[l] = d
-                Ji[l], Ji[B + l], Ji[U(2) * B + l] = o00 / d, o01 / d, o02 / d
-                Ji[U(3) * B + l], Ji[U(4) * B + l], Ji[U(5) * B + l] = o10 / d, o11 / d, o12 / d
-                Ji[U(6) * B + l], Ji[U(7) * B + l], Ji[U(8) * B + l] = o20 / d, o21 / d, o22 / d
-            for a in range(nn):
-                d0, d1, d2 = dN[q, a, 0], dN[q, a, 1], dN[q, a, 2]
                 for j in range(3):
-                    o = U((q * nd + 3 * a + j) * NB)
-                    j0, j1, j2 = U(j) * B, U(3 + j) * B, U(6 + j) * B
-                    for l in range(L):
-                        Gb[o + l] = d0 * Ji[j0 + l] + d1 * Ji[j1 + l] + d2 * Ji[j2 + l]
-            # F = Jt · J0inv
-            for i in range(3):
-                for j in range(3):
-                    o = U((9 * q + 3 * i + j) * NB)
-                    a0o, a1o, a2o = U(3 * i) * B, U(3 * i + 1) * B, U(3 * i + 2) * B
-                    b0o, b1o, b2o = U(j) * B, U(3 + j) * B, U(6 + j) * B
-                    for l in range(L):
-                        Fb[o + l] = (Jt[a0o + l] * J0[b0o + l] + Jt[a1o + l] * J0[b1o + l]
-                                     + Jt[a2o + l] * J0[b2o + l])
-            wq = w[q]
-            oq = U(q * NB)
-            for l in range(L):
-                dvb[oq + l] = det[l] * wq
-                vsum[l] += dvb[oq + l]
-            for l in range(nl):
-                Jout[e0 + l, q] = det[l] / detJ0[e0 + l, q]
-        if three_field:
-            for l in range(nl):
-                e = e0 + l
-                Jb = vsum[l] / V[e]
-                pU, d2U = volumetric(int(mp[8]), mp[7], Jb)
-                pbar[l] = lam[e] / Jb + pU
-                Jbar[e] = Jb
-                pout[e] = pbar[l]
-        for t in range(nd * NB):
-            feb[t] = 0.0
-        if stiff:
-            for t in range(nd * nd * NB):
-                Kb[t] = 0.0
-        for q in range(nq):
-            oq = U(q * NB)
-            # the material at each element's point q (scalar), into the batch
-            for l in range(nl):
-                e = e0 + l
+                    Fq[i, j] = Fb[(9 * q + 3 * i + j) * NB + l]
+            if code == 3 or code == 4:
+                Jq = mooney_rivlin_point(code, mp, Fq, a0[e * pp, q * pp], sig, D, stiff)
+                if not three_field:
+                    add_pointwise_volumetric(mp, Jq, sig, D, stiff)
+            else:
+                material_point(code, mp, Fq, a0[e * pp, q * pp], sig, D, stiff,
+                               not three_field, S3, v6)
+            if three_field:
+                pb = pbar[l]
                 for i in range(3):
-                    for j in range(3):
-                        Fq[i, j] = Fb[(9 * q + 3 * i + j) * NB + l]
-                if code == 3 or code == 4:
-                    Jq = mooney_rivlin_point(code, mp, Fq, a0[e * pp, q * pp], sig, D, stiff)
-                    if not three_field:
-                        add_pointwise_volumetric(mp, Jq, sig, D, stiff)
-                else:
-                    material_point(code, mp, Fq, a0[e * pp, q * pp], sig, D, stiff,
-                                   not three_field, S3, v6)
-                if three_field:
-                    pb = pbar[l]
-                    for i in range(3):
-                        sig[i, i] += pb
-                    if stiff:
-                        for I in range(3):
-                            for K in range(3):
-                                D[I, K] += pb
-                        for I in range(6):
-                            D[I, I] -= 2.0 * pb * (1.0 if I < 3 else 0.5)
-                for i in range(3):
-                    for j in range(3):
-                        sigma[e, q, i, j] = sig[i, j]
-                        sb[(3 * i + j) * NB + l] = sig[i, j]
+                    sig[i, i] += pb
                 if stiff:
+                    for I in range(3):
+                        for K in range(3):
+                            D[I, K] += pb
                     for I in range(6):
-                        for K in range(6):
-                            Db[(6 * I + K) * NB + l] = D[I, K]
-            for l in range(L):
-                dq[l] = dvb[oq + l]
-            for a in range(nn):
-                for i in range(3):
-                    o = U((3 * a + i) * NB)
-                    g0o = U((q * nd + 3 * a) * NB)
-                    s0, s1, s2 = U(i) * B, U(3 + i) * B, U(6 + i) * B
-                    for l in range(L):
-                        feb[o + l] += (Gb[g0o + l] * sb[s0 + l] + Gb[g0o + B + l] * sb[s1 + l]
-                                       + Gb[g0o + U(2) * B + l] * sb[s2 + l]) * dq[l]
-            if not stiff:
-                continue
-            for b in range(nn):
-                ob = U((q * nd + 3 * b) * NB)
-                ob1, ob2 = ob + B, ob + U(2) * B
-                # D·B_b dv: column k of B_b has rows _Rk holding ∇N_b
+                        D[I, I] -= 2.0 * pb * (1.0 if I < 3 else 0.5)
+            for i in range(3):
+                for j in range(3):
+                    sigma[e, q, i, j] = sig[i, j]
+                    sb[(3 * i + j) * NB + l] = sig[i, j]
+            if stiff:
                 for I in range(6):
-                    oI = U(6 * I) * B
-                    o0, o1, o2 = U(I) * B, U(6 + I) * B, U(12 + I) * B
-                    for l in range(L):
-                        h0, h1, h2 = Gb[ob + l], Gb[ob1 + l], Gb[ob2 + l]
-                        dvq = dq[l]
-                        Xb[o0 + l] = (Db[oI + l] * h0 + Db[oI + U(3) * B + l] * h1
-                                      + Db[oI + U(5) * B + l] * h2) * dvq
-                        Xb[o1 + l] = (Db[oI + U(3) * B + l] * h0 + Db[oI + B + l] * h1
-                                      + Db[oI + U(4) * B + l] * h2) * dvq
-                        Xb[o2 + l] = (Db[oI + U(5) * B + l] * h0 + Db[oI + U(4) * B + l] * h1
-                                      + Db[oI + U(2) * B + l] * h2) * dvq
+                    for K in range(6):
+                        Db[(6 * I + K) * NB + l] = D[I, K]
+        for l in range(L):
+            dq[l] = dvb[oq + l]
+        for a in range(nn):
+            for i in range(3):
+                o = U((3 * a + i) * NB)
+                g0o = U((q * nd + 3 * a) * NB)
+                s0, s1, s2 = U(i) * B, U(3 + i) * B, U(6 + i) * B
+                for l in range(L):
+                    feb[o + l] += (Gb[g0o + l] * sb[s0 + l] + Gb[g0o + B + l] * sb[s1 + l]
+                                   + Gb[g0o + U(2) * B + l] * sb[s2 + l]) * dq[l]
+        if not stiff:
+            continue
+        for b in range(nn):
+            ob = U((q * nd + 3 * b) * NB)
+            ob1, ob2 = ob + B, ob + U(2) * B
+            # D·B_b dv: column k of B_b has rows _Rk holding ∇N_b
+            for I in range(6):
+                oI = U(6 * I) * B
+                o0, o1, o2 = U(I) * B, U(6 + I) * B, U(12 + I) * B
                 for l in range(L):
                     h0, h1, h2 = Gb[ob + l], Gb[ob1 + l], Gb[ob2 + l]
                     dvq = dq[l]
-                    s00, s01, s02 = sb[l] * dvq, sb[B + l] * dvq, sb[U(2) * B + l] * dvq
-                    s11, s12 = sb[U(4) * B + l] * dvq, sb[U(5) * B + l] * dvq
-                    s22 = sb[U(8) * B + l] * dvq
-                    Tb[l] = s00 * h0 + s01 * h1 + s02 * h2
-                    Tb[B + l] = s01 * h0 + s11 * h1 + s12 * h2
-                    Tb[U(2) * B + l] = s02 * h0 + s12 * h1 + s22 * h2
-                for a in range(b + 1):
-                    oa0 = U((q * nd + 3 * a) * NB)
-                    oa1, oa2 = oa0 + B, oa0 + U(2) * B
-                    for l in range(L):
-                        geo[l] = (Gb[oa0 + l] * Tb[l] + Gb[oa1 + l] * Tb[B + l]
-                                  + Gb[oa2 + l] * Tb[U(2) * B + l])
-                    for i in range(3):
-                        R = _R0 if i == 0 else (_R1 if i == 1 else _R2)
-                        for k in range(3):
-                            po = U(((3 * a + i) * nd + 3 * b + k) * NB)
-                            x0, x1, x2 = (U(6 * k + R[0]) * B, U(6 * k + R[1]) * B,
-                                          U(6 * k + R[2]) * B)
-                            if i == k:
-                                for l in range(L):
-                                    Kb[po + l] += (Gb[oa0 + l] * Xb[x0 + l]
-                                                   + Gb[oa1 + l] * Xb[x1 + l]
-                                                   + Gb[oa2 + l] * Xb[x2 + l] + geo[l])
-                            else:
-                                for l in range(L):
-                                    Kb[po + l] += (Gb[oa0 + l] * Xb[x0 + l]
-                                                   + Gb[oa1 + l] * Xb[x1 + l]
-                                                   + Gb[oa2 + l] * Xb[x2 + l])
-        if stiff and three_field:
-            # mean-dilatation term kdil (∫∇·δu)(∫∇·Δu), ∫∇N dv per element
-            for l in range(nl):
-                e = e0 + l
-                Jb = Jbar[e]
-                pU, d2U = volumetric(int(mp[8]), mp[7], Jb)
-                kdil[l] = (d2U - lam[e] / (Jb * Jb)) / V[e]
-            for t in range(nd * NB):
-                gv[t] = 0.0
-            for q in range(nq):
-                oq = U(q * NB)
-                for r in range(nd):
-                    o = U(r * NB)
-                    og = U((q * nd + r) * NB)
-                    for l in range(L):
-                        gv[o + l] += Gb[og + l] * dvb[oq + l]
-            for r in range(nd):
-                orr = U(r * NB)
-                for c in range(r - r % 3, nd):
-                    oc = U(c * NB)
-                    po = U((r * nd + c) * NB)
-                    for l in range(L):
-                        Kb[po + l] += kdil[l] * gv[orr + l] * gv[oc + l]
+                    Xb[o0 + l] = (Db[oI + l] * h0 + Db[oI + U(3) * B + l] * h1
+                                  + Db[oI + U(5) * B + l] * h2) * dvq
+                    Xb[o1 + l] = (Db[oI + U(3) * B + l] * h0 + Db[oI + B + l] * h1
+                                  + Db[oI + U(4) * B + l] * h2) * dvq
+                    Xb[o2 + l] = (Db[oI + U(5) * B + l] * h0 + Db[oI + U(4) * B + l] * h1
+                                  + Db[oI + U(2) * B + l] * h2) * dvq
+            for l in range(L):
+                h0, h1, h2 = Gb[ob + l], Gb[ob1 + l], Gb[ob2 + l]
+                dvq = dq[l]
+                s00, s01, s02 = sb[l] * dvq, sb[B + l] * dvq, sb[U(2) * B + l] * dvq
+                s11, s12 = sb[U(4) * B + l] * dvq, sb[U(5) * B + l] * dvq
+                s22 = sb[U(8) * B + l] * dvq
+                Tb[l] = s00 * h0 + s01 * h1 + s02 * h2
+                Tb[B + l] = s01 * h0 + s11 * h1 + s12 * h2
+                Tb[U(2) * B + l] = s02 * h0 + s12 * h1 + s22 * h2
+            for a in range(b + 1):
+                oa0 = U((q * nd + 3 * a) * NB)
+                oa1, oa2 = oa0 + B, oa0 + U(2) * B
+                for l in range(L):
+                    geo[l] = (Gb[oa0 + l] * Tb[l] + Gb[oa1 + l] * Tb[B + l]
+                              + Gb[oa2 + l] * Tb[U(2) * B + l])
+                for i in range(3):
+                    R = _R0 if i == 0 else (_R1 if i == 1 else _R2)
+                    for k in range(3):
+                        po = U(((3 * a + i) * nd + 3 * b + k) * NB)
+                        x0, x1, x2 = (U(6 * k + R[0]) * B, U(6 * k + R[1]) * B,
+                                      U(6 * k + R[2]) * B)
+                        if i == k:
+                            for l in range(L):
+                                Kb[po + l] += (Gb[oa0 + l] * Xb[x0 + l]
+                                               + Gb[oa1 + l] * Xb[x1 + l]
+                                               + Gb[oa2 + l] * Xb[x2 + l] + geo[l])
+                        else:
+                            for l in range(L):
+                                Kb[po + l] += (Gb[oa0 + l] * Xb[x0 + l]
+                                               + Gb[oa1 + l] * Xb[x1 + l]
+                                               + Gb[oa2 + l] * Xb[x2 + l])
+    if stiff and three_field:
+        # mean-dilatation term kdil (∫∇·δu)(∫∇·Δu), ∫∇N dv per element
         for l in range(nl):
             e = e0 + l
+            Jb = Jbar[e]
+            pU, d2U = volumetric(int(mp[8]), mp[7], Jb)
+            kdil[l] = (d2U - lam[e] / (Jb * Jb)) / V[e]
+        for t in range(nd * NB):
+            gv[t] = 0.0
+        for q in range(nq):
+            oq = U(q * NB)
             for r in range(nd):
-                fe[e, r] = feb[r * NB + l]
-            if stiff:
-                # the upper node blocks, mirrored into the lower ones
-                for r in range(nd):
-                    c0 = r - r % 3
-                    for c in range(c0):
-                        Ke[e, r, c] = Kb[(c * nd + r) * NB + l]
-                    for c in range(c0, nd):
-                        Ke[e, r, c] = Kb[(r * nd + c) * NB + l]
+                o = U(r * NB)
+                og = U((q * nd + r) * NB)
+                for l in range(L):
+                    gv[o + l] += Gb[og + l] * dvb[oq + l]
+        for r in range(nd):
+            orr = U(r * NB)
+            for c in range(r - r % 3, nd):
+                oc = U(c * NB)
+                po = U((r * nd + c) * NB)
+                for l in range(L):
+                    Kb[po + l] += kdil[l] * gv[orr + l] * gv[oc + l]
+    for l in range(nl):
+        e = e0 + l
+        for r in range(nd):
+            fe[e, r] = feb[r * NB + l]
+        if stiff:
+            # the upper node blocks, mirrored into the lower ones
+            for r in range(nd):
+                c0 = r - r % 3
+                for c in range(c0):
+                    Ke[e, r, c] = Kb[(c * nd + r) * NB + l]
+                for c in range(c0, nd):
+                    Ke[e, r, c] = Kb[(r * nd + c) * NB + l]
 
 
 @njit(cache=True, nogil=True)
