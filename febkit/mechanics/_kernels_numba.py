@@ -27,24 +27,6 @@ def det3(A):
 
 
 @njit(**small)
-def inv3(A, out):
-    out[0, 0] = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
-    out[0, 1] = A[0, 2] * A[2, 1] - A[0, 1] * A[2, 2]
-    out[0, 2] = A[0, 1] * A[1, 2] - A[0, 2] * A[1, 1]
-    out[1, 0] = A[1, 2] * A[2, 0] - A[1, 0] * A[2, 2]
-    out[1, 1] = A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]
-    out[1, 2] = A[0, 2] * A[1, 0] - A[0, 0] * A[1, 2]
-    out[2, 0] = A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]
-    out[2, 1] = A[0, 1] * A[2, 0] - A[0, 0] * A[2, 1]
-    out[2, 2] = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
-    d = A[0, 0] * out[0, 0] + A[0, 1] * out[1, 0] + A[0, 2] * out[2, 0]
-    for i in range(3):
-        for j in range(3):
-            out[i, j] = out[i, j] / d
-    return d
-
-
-@njit(**small)
 def volumetric(model, k, J):
     """U'(J), U''(J)."""
     if model == 0:
@@ -532,7 +514,7 @@ def _batch(e0, code, mp, dN, w, J0inv, detJ0, V, x, a0, lam, three_field, stiff,
         for l in range(nl):
             for t in range(9):
                 J0[t * NB + l] = J0inv[e0 + l, q, t // 3, t % 3]
-        # the inverse Jacobian by cofactors (as inv3)
+        # the inverse Jacobian by cofactors
         for l in range(L):
             A00, A01, A02 = Jt[l], Jt[B + l], Jt[U(2) * B + l]
             A10, A11, A12 = Jt[U(3) * B + l], Jt[U(4) * B + l], Jt[U(5) * B + l]
