@@ -183,6 +183,7 @@ def test_node_on_facet_stick_under_a_tiny_drag_needs_the_exact_point():
     text, _ = block_on_flat("sliding-node-on-facet", 0.002, N2F)
     res = febkit.solve(FebDocument.from_bytes(text.encode(), "fric.feb").to_model())
     assert res.termination != "normal" and "max_refs" in res.error and "0.5" in res.error
+    assert "exact_projection=True" in res.error
     assert len(res.states) >= 2 and res.states[-1].time == pytest.approx(1.0 / 3.0)
     res = febkit.solve(FebDocument.from_bytes(text.encode(), "fric.feb").to_model(),
                        exact_projection=True)
@@ -197,7 +198,7 @@ def test_cli_names_the_exact_projection_when_node_on_facet_stalls(tmp_path, caps
     f.write_text(text)
     assert main(["solve", str(f), "--silent"]) != 0
     err = capsys.readouterr().err
-    assert "max_refs" in err and "--exact-projection may converge" in err
+    assert "max_refs" in err and "--exact-projection, may converge" in err
     assert main(["solve", str(f), "--silent", "--exact-projection"]) == 0
 
 

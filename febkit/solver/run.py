@@ -314,6 +314,10 @@ def solve(model, log=None, data_dir=None, linear_solver="auto", progress=False,
     except RunFailed as e:
         res.termination = "error"
         res.error = f"{e.reason} at time {e.time:.6g} (analysis step {k})"
+        if "max_refs" in e.reason and any(getattr(c, "lagged_projection", False)
+                                          for c in problem.contacts.values()):
+            res.error += (" (sliding-node-on-facet re-projects paired nodes with FEBio's lag; "
+                          "exact_projection=True, --exact-projection, may converge)")
     res.wall_time = _time.perf_counter() - t0
     _write_summary(mlog, res, nsteps, problem.linear_solver_time)
     mlog.close()
@@ -372,16 +376,8 @@ def solve_file(path, log=None, plot=None, vtu=None, linear_solver="auto", quiet=
         print(f"febkit: warning: {w.message}", file=sys.stderr)
     outputs = ", ".join(str(p) for p in (log, plot, vtu) if p)
     if res.termination != "normal":
-        hint = ""
-        comps = list(model.components) + [c for st in model.steps
-                                           for c in getattr(st, "components", ())]
-        lagged = any(c.section == "Contact" and c.type in ("sliding-node-on-facet",
-                                                            "sliding_with_gaps") for c in comps)
-        if lagged and not exact_projection and "max_refs" in (res.error or ""):
-            hint = (" (sliding-node-on-facet re-projects paired nodes with FEBio's lag; "
-                    "--exact-projection may converge)")
         raise FebError(f"solve stopped: {res.error}; {res.time_steps} converged time steps "
-                       f"kept in {outputs}{hint}", file=str(path))
+                       f"kept in {outputs}", file=str(path))
     if not quiet:
         print(f"N O R M A L   T E R M I N A T I O N: {res.time_steps} time steps, "
               f"{res.iterations} iterations, {res.wall_time:.2f} s; wrote {outputs}")
