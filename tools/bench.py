@@ -199,7 +199,23 @@ def main(argv=None):
               f"setup (domain + pattern/scatter map) {d['setup_s']:.2f} s\n"
               f"  CPU time of force + tangent + assembly (all threads): {d['cpu_s']:.3f} s "
               f"(wall ≈ CPU / threads on an idle machine)")
-    print(f"\n# load average after: {os.getloadavg()[0]:.2f}")
+    print(f"\n# load average after: {os.getloadavg()[0]:.2f}; host speed reference: "
+          f"{host_reference():.3f} s for one np.sort of 4M doubles (single-threaded; "
+          "compare runs taken at similar values)")
+
+
+def host_reference(runs: int = 5) -> float:
+    """Median wall time of sorting a fixed 4M-double array: a single-threaded yardstick of the
+    host's speed at the moment, printed with the timings (this virtual machine's speed has
+    varied by 1.7× within a session, so timings are comparable only at similar values)."""
+    import numpy as np
+    a = np.random.default_rng(0).random(4_000_000)
+    ts = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        np.sort(a, kind="quicksort")
+        ts.append(time.perf_counter() - t0)
+    return statistics.median(ts)
 
 
 if __name__ == "__main__":
