@@ -153,3 +153,29 @@ def test_kernel_batches_are_independent_lanes(name, key, three):
     r, rp = run(np.arange(ne)), run(perm)
     for a, b in zip(rp[:4], r[:4]):                    # fe, Ke, σ, J
         assert np.array_equal(a, b[perm])
+
+
+@pytest.mark.parametrize("name,three", [("hex8", True), ("penta6", True), ("tet4", False),
+                                        ("hex8", False)])
+def test_mooney_rivlin_lanes_are_the_scalar_point_bit_for_bit(name, three):
+    """Mooney-Rivlin is evaluated for a whole batch side by side
+    (``_kernels_numba.mooney_rivlin_lanes``), every other material point by point. With no
+    fibre stress (c3 = c5 = 0) the trans iso Mooney-Rivlin point adds exact zeros to the
+    Mooney-Rivlin point, so the two paths must give the same fe, Ke, σ bit for bit (the
+    lanes' operations are the scalar point's, in its order)."""
+    rng = np.random.default_rng(11)
+    ne = 90                                            # a full batch and a partial one
+    et = ELEMENTS[name]
+    X = et.nodes[None].repeat(ne, axis=0) + 0.05 * rng.standard_normal((ne, et.nn, 3))
+    mr = create_material("Mooney-Rivlin", {"c1": 1.0, "c2": 0.3, "k": 50.0}, "mr")
+    ti = create_material("trans iso Mooney-Rivlin",
+                         {"c1": 1.0, "c2": 0.3, "c3": 0.0, "c4": 30.0, "c5": 0.0,
+                          "lam_max": 1.05, "k": 50.0}, "ti")
+    d_mr = make_domain(mr, name, X, three_field=three)
+    d_ti = make_domain(ti, name, X, three_field=three, a0=rng.standard_normal((ne, 3)))
+    assert d_mr._kernel_spec()[0] == 3 and d_ti._kernel_spec()[0] == 4
+    for amp in (0.03, 0.3):
+        x = X @ (np.eye(3) + amp * rng.standard_normal((3, 3))).T
+        a, b = d_mr.evaluate(x, True), d_ti.evaluate(x, True)
+        for f in ("fe", "Ke", "sigma"):
+            assert np.array_equal(getattr(a, f), getattr(b, f)), f

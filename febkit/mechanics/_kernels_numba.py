@@ -111,17 +111,9 @@ def dev_project(D, t0, t1, t2, t3, t4, t5, iJ):
 
 
 @njit(**small)
-def mooney_rivlin_point(code, mp, F, a0, sig, D, stiff):
-    """Deviatoric σ̃ and c̃ of the uncoupled Mooney-Rivlin (code 3) and trans iso
-    Mooney-Rivlin (code 4: + the fibre term, Weiss et al. 1996) in scalars (b̃ = J^-2/3 F Fᵀ,
-    τ̄ = 2(c1 + c2 Ĩ1) b̃ − 2 c2 b̃², c̄ = 4 c2 (b̃⊗b̃ − b̃⊙b̃)). Returns J."""
-    F00, F01, F02 = F[0, 0], F[0, 1], F[0, 2]
-    F10, F11, F12 = F[1, 0], F[1, 1], F[1, 2]
-    F20, F21, F22 = F[2, 0], F[2, 1], F[2, 2]
-    J = (F00 * (F11 * F22 - F12 * F21) - F01 * (F10 * F22 - F12 * F20)
-         + F02 * (F10 * F21 - F11 * F20))
-    c1, c2 = mp[0], mp[1]
-    f = J ** (-2.0 / 3.0)
+def mooney_rivlin_tau(F00, F01, F02, F10, F11, F12, F20, F21, F22, f, c1, c2):
+    """b̃ = f F Fᵀ (f = J^-2/3) and τ̄ = 2(c1 + c2 Ĩ1) b̃ − 2 c2 b̃² of the uncoupled
+    Mooney-Rivlin, in Voigt components (00, 11, 22, 01, 12, 02): 12 scalars."""
     b0 = (F00 * F00 + F01 * F01 + F02 * F02) * f
     b1 = (F10 * F10 + F11 * F11 + F12 * F12) * f
     b2 = (F20 * F20 + F21 * F21 + F22 * F22) * f
@@ -137,6 +129,23 @@ def mooney_rivlin_point(code, mp, F, a0, sig, D, stiff):
     t3 = a * b3 + g * (b0 * b3 + b3 * b1 + b5 * b4)
     t4 = a * b4 + g * (b3 * b5 + b1 * b4 + b4 * b2)
     t5 = a * b5 + g * (b0 * b5 + b3 * b4 + b5 * b2)
+    return b0, b1, b2, b3, b4, b5, t0, t1, t2, t3, t4, t5
+
+
+@njit(**small)
+def mooney_rivlin_point(code, mp, F, a0, sig, D, stiff):
+    """Deviatoric σ̃ and c̃ of the uncoupled Mooney-Rivlin (code 3) and trans iso
+    Mooney-Rivlin (code 4: + the fibre term, Weiss et al. 1996) in scalars (b̃ = J^-2/3 F Fᵀ,
+    τ̄ = 2(c1 + c2 Ĩ1) b̃ − 2 c2 b̃², c̄ = 4 c2 (b̃⊗b̃ − b̃⊙b̃)). Returns J."""
+    F00, F01, F02 = F[0, 0], F[0, 1], F[0, 2]
+    F10, F11, F12 = F[1, 0], F[1, 1], F[1, 2]
+    F20, F21, F22 = F[2, 0], F[2, 1], F[2, 2]
+    J = (F00 * (F11 * F22 - F12 * F21) - F01 * (F10 * F22 - F12 * F20)
+         + F02 * (F10 * F21 - F11 * F20))
+    c1, c2 = mp[0], mp[1]
+    f = J ** (-2.0 / 3.0)
+    b0, b1, b2, b3, b4, b5, t0, t1, t2, t3, t4, t5 = mooney_rivlin_tau(
+        F00, F01, F02, F10, F11, F12, F20, F21, F22, f, c1, c2)
     if stiff:
         sym_odot(b0, b1, b2, b3, b4, b5, 4.0 * c2, -4.0 * c2, D)
     if code == 4:
@@ -180,6 +189,156 @@ def mooney_rivlin_point(code, mp, F, a0, sig, D, stiff):
     if stiff:
         dev_project(D, t0, t1, t2, t3, t4, t5, 1.0 / J)
     return J
+
+
+@njit(**opts)
+def mooney_rivlin_lanes(oF, L, mp, pointwise, pbar, stiff, Fb, sb, Db, bl, tl, cl, Jl, pl,
+                        kl):
+    """:func:`mooney_rivlin_point` (code 3) plus the volumetric terms — the three-field
+    pressure ``pbar``, or U'(J) at the point when ``pointwise`` (as
+    :func:`add_pointwise_volumetric`) — for the ``L`` elements of a batch side by side, from
+    F at ``Fb[oF + (3i + j)·NB + l]`` into ``sb`` (σ) and ``Db`` (c). Every element's
+    operations are the scalar functions', in their order, so the result is the same bit for
+    bit while the loops over the batch vectorise. Scratch: bl, tl, cl (6·NB) hold b̃, τ̄ and
+    the row sums of c̄; Jl, pl, kl (NB) hold J, the pressure and its tangent term."""
+    B = U(_BATCH)
+    c1, c2 = mp[0], mp[1]
+    for l in range(L):
+        F00, F01, F02 = Fb[oF + l], Fb[oF + B + l], Fb[oF + U(2) * B + l]
+        F10, F11, F12 = Fb[oF + U(3) * B + l], Fb[oF + U(4) * B + l], Fb[oF + U(5) * B + l]
+        F20, F21, F22 = Fb[oF + U(6) * B + l], Fb[oF + U(7) * B + l], Fb[oF + U(8) * B + l]
+        Jl[l] = (F00 * (F11 * F22 - F12 * F21) - F01 * (F10 * F22 - F12 * F20)
+                 + F02 * (F10 * F21 - F11 * F20))
+    for l in range(L):
+        cl[l] = Jl[l] ** (-2.0 / 3.0)         # (a libm call per element; cl reused below)
+    if pointwise:
+        model, k = int(mp[8]), mp[7]
+        for l in range(L):
+            pU, d2 = volumetric(model, k, Jl[l])
+            pl[l] = pU
+            kl[l] = pU + Jl[l] * d2
+    else:
+        for l in range(L):
+            pl[l] = pbar[l]
+            kl[l] = pbar[l]
+    for l in range(L):
+        F00, F01, F02 = Fb[oF + l], Fb[oF + B + l], Fb[oF + U(2) * B + l]
+        F10, F11, F12 = Fb[oF + U(3) * B + l], Fb[oF + U(4) * B + l], Fb[oF + U(5) * B + l]
+        F20, F21, F22 = Fb[oF + U(6) * B + l], Fb[oF + U(7) * B + l], Fb[oF + U(8) * B + l]
+        f = cl[l]
+        b0, b1, b2, b3, b4, b5, t0, t1, t2, t3, t4, t5 = mooney_rivlin_tau(
+            F00, F01, F02, F10, F11, F12, F20, F21, F22, f, c1, c2)
+        bl[l], bl[B + l], bl[U(2) * B + l] = b0, b1, b2
+        bl[U(3) * B + l], bl[U(4) * B + l], bl[U(5) * B + l] = b3, b4, b5
+        tl[l], tl[B + l], tl[U(2) * B + l] = t0, t1, t2
+        tl[U(3) * B + l], tl[U(4) * B + l], tl[U(5) * B + l] = t3, t4, t5
+        J = Jl[l]
+        tr3 = (t0 + t1 + t2) / 3.0
+        pb = pl[l]
+        sb[l] = (t0 - tr3) / J + pb
+        sb[U(4) * B + l] = (t1 - tr3) / J + pb
+        sb[U(8) * B + l] = (t2 - tr3) / J + pb
+        sb[B + l] = sb[U(3) * B + l] = t3 / J
+        sb[U(5) * B + l] = sb[U(7) * B + l] = t4 / J
+        sb[U(2) * B + l] = sb[U(6) * B + l] = t5 / J
+    if not stiff:
+        return
+    # c̄ = 4 c2 (b̃⊗b̃ − b̃⊙b̃) as sym_odot builds it
+    alpha, beta = 4.0 * c2, -4.0 * c2
+    h = 0.5 * beta
+    for I in range(6):
+        oI = U(I) * B
+        for K in range(6):
+            oK = U(K) * B
+            o = U(6 * I + K) * B
+            for l in range(L):
+                Db[o + l] = alpha * bl[oI + l] * bl[oK + l]
+    for l in range(L):
+        b0, b1, b2 = bl[l], bl[B + l], bl[U(2) * B + l]
+        b3, b4, b5 = bl[U(3) * B + l], bl[U(4) * B + l], bl[U(5) * B + l]
+        Db[l] += beta * b0 * b0
+        Db[U(7) * B + l] += beta * b1 * b1
+        Db[U(14) * B + l] += beta * b2 * b2
+        Db[U(21) * B + l] += h * (b0 * b1 + b3 * b3)
+        Db[U(28) * B + l] += h * (b1 * b2 + b4 * b4)
+        Db[U(35) * B + l] += h * (b0 * b2 + b5 * b5)
+        v = beta * b3 * b3
+        Db[U(1) * B + l] += v
+        Db[U(6) * B + l] += v
+        v = beta * b4 * b4
+        Db[U(8) * B + l] += v
+        Db[U(13) * B + l] += v
+        v = beta * b5 * b5
+        Db[U(2) * B + l] += v
+        Db[U(12) * B + l] += v
+        v = beta * b0 * b3
+        Db[U(3) * B + l] += v
+        Db[U(18) * B + l] += v
+        v = beta * b3 * b5
+        Db[U(4) * B + l] += v
+        Db[U(24) * B + l] += v
+        v = beta * b0 * b5
+        Db[U(5) * B + l] += v
+        Db[U(30) * B + l] += v
+        v = beta * b3 * b1
+        Db[U(9) * B + l] += v
+        Db[U(19) * B + l] += v
+        v = beta * b1 * b4
+        Db[U(10) * B + l] += v
+        Db[U(25) * B + l] += v
+        v = beta * b3 * b4
+        Db[U(11) * B + l] += v
+        Db[U(31) * B + l] += v
+        v = beta * b5 * b4
+        Db[U(15) * B + l] += v
+        Db[U(20) * B + l] += v
+        v = beta * b4 * b2
+        Db[U(16) * B + l] += v
+        Db[U(26) * B + l] += v
+        v = beta * b5 * b2
+        Db[U(17) * B + l] += v
+        Db[U(32) * B + l] += v
+        v = h * (b3 * b4 + b5 * b1)
+        Db[U(22) * B + l] += v
+        Db[U(27) * B + l] += v
+        v = h * (b0 * b4 + b5 * b3)
+        Db[U(23) * B + l] += v
+        Db[U(33) * B + l] += v
+        v = h * (b3 * b2 + b4 * b5)
+        Db[U(29) * B + l] += v
+        Db[U(34) * B + l] += v
+    # the deviatoric projection (dev_project), then the volumetric terms
+    for I in range(6):
+        oI = U(I) * B
+        o0 = U(6 * I) * B
+        for l in range(L):
+            cl[oI + l] = Db[o0 + l] + Db[o0 + B + l] + Db[o0 + U(2) * B + l]
+    for I in range(6):
+        oI = U(I) * B
+        for K in range(6):
+            oK = U(K) * B
+            o = U(6 * I + K) * B
+            for l in range(L):
+                t0, t1, t2 = tl[l], tl[B + l], tl[U(2) * B + l]
+                tr = t0 + t1 + t2
+                v = Db[o + l]
+                if K < 3:
+                    v -= cl[oI + l] / 3.0 + (2.0 / 3.0) * ((tl[oI + l] - tr / 3.0) if I < 3
+                                                           else tl[oI + l])
+                if I < 3:
+                    v -= cl[oK + l] / 3.0 + (2.0 / 3.0) * ((tl[oK + l] - tr / 3.0) if K < 3
+                                                           else tl[oK + l])
+                    if K < 3:
+                        v += ((cl[l] + cl[B + l] + cl[U(2) * B + l]) / 9.0
+                              - (2.0 / 9.0) * tr)
+                if I == K:
+                    v += (2.0 / 3.0) * tr * (1.0 if I < 3 else 0.5)
+                v = v * (1.0 / Jl[l])
+                if I < 3 and K < 3:
+                    v += kl[l]
+                if I == K:
+                    v -= 2.0 * pl[l] * (1.0 if I < 3 else 0.5)
+                Db[o + l] = v
 
 
 @njit(**helper)
@@ -338,6 +497,18 @@ def ogden_point(code, mp, J, b, sig, D, stiff, S3, v6):
 
 
 @njit(**small)
+def add_pressure_tangent(D, p, kv):
+    """D += kv 1⊗1 − 2p I (Voigt, I the symmetric identity): the tangent of a pressure p
+    whose derivative gives kv (kv = p + J U''(J) at a point, p̄ for the three-field
+    pressure, k for the coupled Mooney-Rivlin)."""
+    for I in range(3):
+        for K in range(3):
+            D[I, K] += kv
+    for I in range(6):
+        D[I, I] -= 2.0 * p * (1.0 if I < 3 else 0.5)
+
+
+@njit(**small)
 def add_pointwise_volumetric(mp, J, sig, D, stiff):
     """The volumetric part U'(J) I and its tangent of an uncoupled material evaluated at the
     point (standard domain): k = mp[7], pressure model mp[8]."""
@@ -345,11 +516,7 @@ def add_pointwise_volumetric(mp, J, sig, D, stiff):
     for i in range(3):
         sig[i, i] += pU
     if stiff:
-        for I in range(3):
-            for K in range(3):
-                D[I, K] += pU + J * d2
-        for I in range(6):
-            D[I, I] -= 2.0 * pU * (1.0 if I < 3 else 0.5)
+        add_pressure_tangent(D, pU, pU + J * d2)
 
 
 @njit(**helper)
@@ -406,11 +573,7 @@ def material_point(code, mp, F, a0, sig, D, stiff, pointwise_p, S3, v6):
         if stiff:
             sym_odot(b[0, 0], b[1, 1], b[2, 2], b[0, 1], b[1, 2], b[0, 2], 4.0 * c2, -4.0 * c2,
                      D)
-            for I in range(3):
-                for K in range(3):
-                    D[I, K] += k
-            for I in range(6):
-                D[I, I] -= 2.0 * pJ * (1.0 if I < 3 else 0.5)
+            add_pressure_tangent(D, pJ, k)
             for I in range(6):
                 for K in range(6):
                     D[I, K] /= J
@@ -488,6 +651,12 @@ def _batch(e0, code, mp, dN, w, J0inv, detJ0, V, x, a0, lam, three_field, stiff,
     Kb = np.empty(nd * nd * NB)           # [(r·nd + c)·NB + l], node blocks a ≤ b
     gv = np.empty(nd * NB)
     pbar = np.zeros(NB)
+    bl = np.empty(6 * NB)
+    tl = np.empty(6 * NB)
+    cl = np.empty(6 * NB)
+    Jl = np.empty(NB)
+    pl = np.empty(NB)
+    kl = np.empty(NB)
     kdil = np.zeros(NB)
     Fq = np.empty((3, 3))
     sig = np.empty((3, 3))
@@ -571,37 +740,41 @@ def _batch(e0, code, mp, dN, w, J0inv, detJ0, V, x, a0, lam, three_field, stiff,
             Kb[t] = 0.0
     for q in range(nq):
         oq = U(q * NB)
-        # the material at each element's point q (scalar), into the batch
-        for l in range(nl):
-            e = e0 + l
-            for i in range(3):
-                for j in range(3):
-                    Fq[i, j] = Fb[(9 * q + 3 * i + j) * NB + l]
-            if code == 3 or code == 4:
-                Jq = mooney_rivlin_point(code, mp, Fq, a0[e * pp, q * pp], sig, D, stiff)
-                if not three_field:
-                    add_pointwise_volumetric(mp, Jq, sig, D, stiff)
-            else:
-                material_point(code, mp, Fq, a0[e * pp, q * pp], sig, D, stiff,
-                               not three_field, S3, v6)
-            if three_field:
-                pb = pbar[l]
+        if code == 3:
+            # Mooney-Rivlin side by side (the benchmark's and the knee cartilage's material)
+            mooney_rivlin_lanes(U(9 * q * NB), L, mp, not three_field, pbar, stiff, Fb, sb, Db,
+                                bl, tl, cl, Jl, pl, kl)
+            for l in range(nl):
+                for t in range(9):
+                    sigma[e0 + l, q, t // 3, t % 3] = sb[t * NB + l]
+        else:
+            # the material at each element's point q (scalar), into the batch
+            for l in range(nl):
+                e = e0 + l
                 for i in range(3):
-                    sig[i, i] += pb
+                    for j in range(3):
+                        Fq[i, j] = Fb[(9 * q + 3 * i + j) * NB + l]
+                if code == 3 or code == 4:
+                    Jq = mooney_rivlin_point(code, mp, Fq, a0[e * pp, q * pp], sig, D, stiff)
+                    if not three_field:
+                        add_pointwise_volumetric(mp, Jq, sig, D, stiff)
+                else:
+                    material_point(code, mp, Fq, a0[e * pp, q * pp], sig, D, stiff,
+                                   not three_field, S3, v6)
+                if three_field:
+                    pb = pbar[l]
+                    for i in range(3):
+                        sig[i, i] += pb
+                    if stiff:
+                        add_pressure_tangent(D, pb, pb)
+                for i in range(3):
+                    for j in range(3):
+                        sigma[e, q, i, j] = sig[i, j]
+                        sb[(3 * i + j) * NB + l] = sig[i, j]
                 if stiff:
-                    for I in range(3):
-                        for K in range(3):
-                            D[I, K] += pb
                     for I in range(6):
-                        D[I, I] -= 2.0 * pb * (1.0 if I < 3 else 0.5)
-            for i in range(3):
-                for j in range(3):
-                    sigma[e, q, i, j] = sig[i, j]
-                    sb[(3 * i + j) * NB + l] = sig[i, j]
-            if stiff:
-                for I in range(6):
-                    for K in range(6):
-                        Db[(6 * I + K) * NB + l] = D[I, K]
+                        for K in range(6):
+                            Db[(6 * I + K) * NB + l] = D[I, K]
         for l in range(L):
             dq[l] = dvb[oq + l]
         for a in range(nn):
@@ -688,14 +861,22 @@ def _batch(e0, code, mp, dN, w, J0inv, detJ0, V, x, a0, lam, three_field, stiff,
         e = e0 + l
         for r in range(nd):
             fe[e, r] = feb[r * NB + l]
-        if stiff:
-            # the upper node blocks, mirrored into the lower ones
+    if stiff:
+        # the upper node blocks, mirrored into the lower ones, 8 elements at a time (a cache
+        # line of each batch row): one element at a time, the hex8's 576 lines (36 kB) would
+        # not stay in the L1 cache between elements
+        for l0 in range(0, nl, 8):
+            l1 = min(l0 + 8, nl)
             for r in range(nd):
                 c0 = r - r % 3
                 for c in range(c0):
-                    Ke[e, r, c] = Kb[(c * nd + r) * NB + l]
+                    o = (c * nd + r) * NB
+                    for l in range(l0, l1):
+                        Ke[e0 + l, r, c] = Kb[o + l]
                 for c in range(c0, nd):
-                    Ke[e, r, c] = Kb[(r * nd + c) * NB + l]
+                    o = (r * nd + c) * NB
+                    for l in range(l0, l1):
+                        Ke[e0 + l, r, c] = Kb[o + l]
 
 
 @njit(cache=True, nogil=True)
