@@ -18,15 +18,24 @@ FAST = {"co01", "co02", "co26", "co35", "co16", "co17", "co18", "co44", "co45", 
 FRICTION_OFF = {
     "co20": "stresses 3.6e-3 off (displacements 1.8e-4; node-on-facet augmented Lagrangian "
             "two-pass friction, 53 vs 52 steps, 549 vs 569 iterations; the first iterate's "
-            "residual already differs: 5.328e-3 vs FEBio's 5.624e-3)",
+            "residual already differs: 5.328e-3 vs FEBio's 5.624e-3). The answer is not defined "
+            "more closely than that at the problem's tolerances: with the augmentation "
+            "tolerance 0.01 -> 0.001 febkit's own stresses move by 1.8e-3 (and the Newton "
+            "tolerances / 10 as well: 1.7e-3; tools/tolerance_sensitivity.py)",
     "co21": "1.2e-2 of max |u| (node-on-facet augmented Lagrangian two-pass friction: an "
             "augmentation norm of step 4 lands on the other side of the 0.01 tolerance, and "
-            "the auto time steps drift from FEBio's from there, 55 vs 54 steps)",
+            "the auto time steps drift from FEBio's from there, 55 vs 54 steps). Equally "
+            "converged: with --exact-projection (du 7.1e-3 of FEBio's) the augmentation "
+            "tolerance / 10 moves febkit's own answer by 1.4e-2 of max |u| (1e-1 in "
+            "stresses); with the default lagged projection that tighter run stalls at "
+            "max_refs (tools/tolerance_sensitivity.py)",
     "co48": "6e-3 of max |u|, 448 vs 540 iterations (sliding-elastic augmented Lagrangian "
             "two-pass friction: fewer augmentations than FEBio while pressing). With the "
             "opt-in largest-gap pick its first three iterates equal FEBio's to every printed "
             "digit; it departs at iterate 4 (accepted R·R 6.577168e-05 vs 6.290546e-05) and "
-            "ends as far off",
+            "ends as far off. Equally converged: with the augmentation tolerance / 10 febkit's "
+            "own answer moves by 1.8e-2 of max |u| (7e-2 in stresses), three times its "
+            "distance from FEBio's (tools/tolerance_sensitivity.py)",
 }
 #: known to miss a tolerance (session 1 measurements; see the contact issue's notes)
 KNOWN_OFF = {

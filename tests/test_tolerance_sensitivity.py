@@ -1,0 +1,43 @@
+"""tools/tolerance_sensitivity.py: the tightened copies of a reference problem change the
+contact augmentation and Newton tolerances and nothing else."""
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared"
+needs_shared = pytest.mark.skipif(not (SHARED / "febio-reference" / "inputs").is_dir(),
+                                  reason="../shared/febio-reference is not present")
+
+
+def _tool():
+    spec = importlib.util.spec_from_file_location(
+        "tolerance_sensitivity", ROOT / "tools" / "tolerance_sensitivity.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@needs_shared
+def test_tightened_model_scales_only_the_tolerances():
+    tool = _tool()
+    given = tool.tightened_model("co20", 1.0, 1.0, None)
+    tight = tool.tightened_model("co20", 0.1, 0.1, 100)
+    (c0,) = [c for c in given.components if c.section == "Contact"]
+    (c1,) = [c for c in tight.components if c.section == "Contact"]
+    assert c0.params["tolerance"].value == 0.01
+    assert c1.params["tolerance"].value == pytest.approx(0.001)
+    assert c1.params["maxaug"].value == 100
+    s0, s1 = given.control["solver"].params, tight.control["solver"].params
+    assert s1["dtol"].value == pytest.approx(0.1 * s0["dtol"].value)
+    assert s1["etol"].value == pytest.approx(0.1 * s0["etol"].value)
+    assert s1["rtol"].value == s0["rtol"].value == 0.0          # 0 = off, stays off
+    for k in ("penalty", "fric_coeff", "two_pass", "search_tol"):
+        assert c1.params[k] == c0.params[k]
+    for k in s0:
+        if k not in ("dtol", "etol", "rtol"):
+            assert s1[k] == s0[k], k
+    assert given.output.logfile == []                       # no data files written
