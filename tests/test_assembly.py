@@ -79,6 +79,33 @@ def test_matrix_equals_dense_reference(seed, layout):
     check_canonical(P)
 
 
+@pytest.mark.parametrize("grow", [False, True])
+def test_int32_maps_by_default_same_matrix_as_int64(grow):
+    """The scatter maps are int32 by default (half the memory of int64; the same speed) and
+    stay int32 when the pattern grows (union) or takes new blocks (with_blocks); the matrix
+    is the same as with int64 maps."""
+    rng = np.random.default_rng(4)
+    c, nn = hex_mesh(3, 3, 2)
+    ID, n = equation_ids(nn, rng)
+    lm = ID[c].reshape(len(c), -1)
+    P32 = SparsePattern.from_elements([lm], n=n)
+    P64 = SparsePattern.from_elements([lm], n=n, index_dtype=np.int64)
+    extra = rng.integers(-1, n, size=(5, 6))          # contact-like blocks, new couplings
+    if grow:
+        P32, P64 = P32.union([extra]), P64.union([extra])
+        assert P32.with_blocks(1, [extra]).scatter_map(1).dtype == np.int32
+    assert all(P32.scatter_map(k).dtype == np.int32 for k in range(1 + grow))
+    assert P64.scatter_map(0).dtype == np.int64
+    K = rng.standard_normal((len(lm), 24, 24))
+    d32, d64 = P32.assemble_matrix(0, K), P64.assemble_matrix(0, K)
+    if grow:
+        Kx = rng.standard_normal((len(extra), 6, 6))
+        P32.assemble_matrix(1, Kx, out=d32)
+        P64.assemble_matrix(1, Kx, out=d64)
+    np.testing.assert_array_equal(P32.indptr, P64.indptr)
+    np.testing.assert_array_equal(d32, d64)
+
+
 def test_uncoupled_equations_get_a_diagonal():
     rng = np.random.default_rng(5)
     c, nn = hex_mesh(2, 1, 1)

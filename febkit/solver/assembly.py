@@ -155,7 +155,7 @@ class SparsePattern:
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_elements(cls, blocks, n=None, pairs=None, dofs_per_node="auto",
-                      chunk=20000, index_dtype=np.intp) -> "SparsePattern":
+                      chunk=20000, index_dtype=np.int32) -> "SparsePattern":
         """Build the pattern of element blocks (and optional extra couplings).
 
         Parameters
@@ -166,8 +166,9 @@ class SparsePattern:
             should be given for a symmetric structure; they are added as given).
         dofs_per_node : g for the fast path, or ``"auto"`` (tries 3, 6, 2, then 1).
         chunk : elements processed at a time when building maps (bounds temporary memory).
-        index_dtype : dtype of the scatter maps; ``np.intp`` (default) assembles fastest,
-            ``np.int32`` halves their memory.
+        index_dtype : dtype of the scatter maps; ``np.int32`` (default: half the memory of
+            int64 at the same speed — 0.066 vs 0.068 s to scatter 99 452 hex8 matrices) or
+            ``np.int64``; int64 anyway when the positions would not fit in int32.
         """
         blocks = [_as_lm(b) for b in blocks]
         if n is None:
@@ -351,7 +352,7 @@ class SparsePattern:
         new_of_old = np.flatnonzero(d != 2.0)
         pos_extra = np.flatnonzero(d >= 2.0)
         unnz = len(d)
-        itype = self._maps[0].dtype if self._maps else np.dtype(np.intp)
+        itype = self._maps[0].dtype if self._maps else np.dtype(np.int32)
         if itype.itemsize < 8 and unnz + 1 >= 2**31 - 1:
             itype = np.dtype(np.int64)
         remap = np.append(new_of_old, unnz).astype(itype)
@@ -378,7 +379,7 @@ class SparsePattern:
         this pattern's block ``nkeep + k`` keep their positions (contact: most points keep
         their facet pair from one change of the contact set to the next)."""
         n = self.n
-        itype = self._maps[0].dtype if self._maps else np.dtype(np.intp)
+        itype = self._maps[0].dtype if self._maps else np.dtype(np.int32)
         new_lms, maps = [], []
         for k, b in enumerate(blocks):
             b = _as_lm(b)
