@@ -287,3 +287,54 @@ def test_public_ray_search_uses_compiled_path_unless_disabled(monkeypatch):
     out2 = S.ray_search(x, nu, FacetCloud(*cloud))
     assert calls == [1]
     assert_same(out2, out, x, nu, cloud)
+
+
+def _einsum_adds_three_as_02_1():
+    """Whether numpy's einsum sums a length-3 contraction as (p0 + p2) + p1 (x86-64 AVX2
+    here), the order the compiled closest-point loop copies."""
+    rng = np.random.default_rng(0)
+    a, b = rng.standard_normal((4000, 3)), rng.standard_normal((4000, 3))
+    p = a * b
+    return np.array_equal(np.einsum("...i,...i->...", a, b), (p[:, 0] + p[:, 2]) + p[:, 1])
+
+
+@pytest.mark.parametrize("tri_frac,far", [(0.0, 0.3), (0.0, 3.0), (0.4, 0.3), (1.0, 1.0)])
+@pytest.mark.parametrize("start", ["centre", "given"])
+def test_closest_point_matches_the_numpy_reference(tri_frac, far, start):
+    """geometry.closest_point (compiled, point by point) against closest_point_reference
+    (numpy, vectorised): the same converged flags and the same ρ — bit for bit where numpy's
+    einsum adds in the order the compiled loop copies, including points far off the facet
+    whose Newton wanders for 30 iterations without converging."""
+    rng = np.random.default_rng(int(10 * tri_frac + far))
+    m = 3000
+    base = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.0]])
+    xf = base[None] + 0.3 * rng.standard_normal((m, 4, 3))
+    tri = rng.random(m) < tri_frac
+    xf[tri, 3] = xf[tri, 2]
+    x = xf.mean(axis=1) + far * rng.standard_normal((m, 3))
+    rs0 = None if start == "centre" else rng.uniform(-1, 1, (m, 2))
+    rs, conv = G.closest_point(x, xf, tri, rs0)
+    rr, cr = G.closest_point_reference(x, xf, tri, rs0)
+    if far >= 1.0 and tri_frac < 1.0:
+        assert 0.5 < cr.mean() < 1.0               # some Newton runs never settle
+    if _einsum_adds_three_as_02_1():
+        assert np.array_equal(conv, cr)
+        assert np.array_equal(rs, rr)
+    else:
+        both = conv & cr
+        assert both.mean() > 0.95 * cr.mean()
+        np.testing.assert_allclose(rs[both], rr[both], atol=1e-10)
+
+
+def test_closest_point_uses_compiled_path_unless_disabled(monkeypatch):
+    calls = []
+    real = G.closest_point_reference
+    monkeypatch.setattr(G, "closest_point_reference", lambda *a: calls.append(1) or real(*a))
+    xf = np.array([[[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.2]]])
+    x = np.array([[0.3, 0.6, 0.5]])
+    rs, conv = G.closest_point(x, xf, np.zeros(1, bool))
+    assert calls == [] and conv[0]
+    monkeypatch.setenv("FEBKIT_KERNELS", "numpy")
+    rs2, conv2 = G.closest_point(x, xf, np.zeros(1, bool))
+    assert calls == [1] and conv2[0]
+    np.testing.assert_allclose(rs2, rs, atol=1e-14)

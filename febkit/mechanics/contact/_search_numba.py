@@ -470,3 +470,61 @@ def ray_intersect(x, nu, xf, is_tri, strict=False, tol=0.0, facing=True):
         g[k] = gk
         conv[k] = ok
     return rs, g, conv
+
+
+@njit(parallel=True, **opts)
+def closest_point_pairs(x, xf, is_tri, rs, tol, maxiter, conv):
+    """:func:`.geometry.closest_point` point by point, in parallel: Newton on
+    F_α(ρ) = (x − y)·y,α = 0 with A_αβ = y,α·y,β − (x − y)·y,αβ (Wriggers 2006, eq. 4.9),
+    the same step limit (|Δρ| ≤ 2), clipping (|r|, |s| ≤ 10) and convergence tests, in the
+    numpy code's operation order. ``rs`` (m, 2) holds the start and receives ρ; ``conv``
+    (m,) the converged flags."""
+    m = x.shape[0]
+    for p in prange(m):
+        X = xf[p]
+        tri = is_tri[p]
+        # facet size: |max − min| of the vertex coordinates
+        e0 = max(X[0, 0], X[1, 0], X[2, 0], X[3, 0]) - min(X[0, 0], X[1, 0], X[2, 0], X[3, 0])
+        e1 = max(X[0, 1], X[1, 1], X[2, 1], X[3, 1]) - min(X[0, 1], X[1, 1], X[2, 1], X[3, 1])
+        e2 = max(X[0, 2], X[1, 2], X[2, 2], X[3, 2]) - min(X[0, 2], X[1, 2], X[2, 2], X[3, 2])
+        scale = max(np.sqrt(e0 * e0 + e1 * e1 + e2 * e2), 1e-300)
+        r, s = rs[p, 0], rs[p, 1]
+        conv[p] = False
+        for _ in range(maxiter):
+            y0, y1, y2, t00, t01, t02, t10, t11, t12 = _geom(xf, p, tri, r, s)
+            d0, d1, d2 = x[p, 0] - y0, x[p, 1] - y1, x[p, 2] - y2
+            # numpy's einsum adds a length-3 contraction as (p0 + p2) + p1: so here
+            F0 = (t00 * d0 + t02 * d2) + t01 * d1
+            F1 = (t10 * d0 + t12 * d2) + t11 * d1
+            if tri:
+                c = (0.0 * d0 + 0.0 * d2) + 0.0 * d1
+            else:
+                # y,rs = Σ ∂²N_b/∂r∂s y_b, ∂²N/∂r∂s = ±¼
+                z0 = 0.25 * X[0, 0] + -0.25 * X[1, 0] + 0.25 * X[2, 0] + -0.25 * X[3, 0]
+                z1 = 0.25 * X[0, 1] + -0.25 * X[1, 1] + 0.25 * X[2, 1] + -0.25 * X[3, 1]
+                z2 = 0.25 * X[0, 2] + -0.25 * X[1, 2] + 0.25 * X[2, 2] + -0.25 * X[3, 2]
+                c = (d0 * z0 + d2 * z2) + d1 * z1
+            A00 = (t00 * t00 + t02 * t02) + t01 * t01
+            A01 = ((t00 * t10 + t02 * t12) + t01 * t11) - c
+            A10 = ((t10 * t00 + t12 * t02) + t11 * t01) - c
+            A11 = (t10 * t10 + t12 * t12) + t11 * t11
+            det = A00 * A11 - A01 * A10
+            if abs(det) > 1e-300:
+                q0 = (A11 * F0 - A01 * F1) / det
+                q1 = (A00 * F1 - A10 * F0) / det
+            else:
+                q0 = 0.0
+                q1 = 0.0
+            step = np.sqrt(q0 * q0 + q1 * q1)
+            lim = min(1.0, 2.0 / max(step, 1e-300))
+            q0 = q0 * lim
+            q1 = q1 * lim
+            done = step <= tol * (1.0 + np.sqrt(r * r + s * s))
+            done = done or np.sqrt(F0 * F0 + F1 * F1) <= 1e-14 * scale ** 2
+            r = min(max(r + q0, -10.0), 10.0)
+            s = min(max(s + q1, -10.0), 10.0)
+            if done:
+                conv[p] = True
+                break
+        rs[p, 0] = r
+        rs[p, 1] = s

@@ -38,7 +38,8 @@ import numpy as np
 
 __all__ = [
     "QUAD_NODES_RS", "TRI_NODES_RS", "shape", "facet_centre_rs", "surface_point",
-    "tangents", "normal", "inside", "closest_point", "closest_point_on_facet",
+    "tangents", "normal", "inside", "closest_point", "closest_point_reference",
+    "closest_point_on_facet",
     "ray_intersect", "ray_triangle_start", "ray_intersect_strict", "cross_matrix",
 ]
 
@@ -140,7 +141,31 @@ def closest_point(x: np.ndarray, xf: np.ndarray, is_tri: np.ndarray, rs0=None,
     x (m, 3), xf (m, 4, 3), is_tri (m,). Newton on F_α(ρ) = (x − y)·y,α = 0 with the full
     Jacobian A_αβ = y,α·y,β − (x − y)·y,αβ (Wriggers 2006, eq. 4.9). Returns ρ (m, 2) and a
     converged flag (m,). Triangles converge in one step (flat facet).
+
+    Compiled (``_search_numba.closest_point_pairs``, point by point in parallel) when the
+    compiled contact search is available; :func:`closest_point_reference` otherwise — the same
+    iterates, bit for bit where numpy's einsum adds three products as (p0 + p2) + p1 (as on
+    x86-64 with AVX2), to round-off elsewhere.
     """
+    from .search import compiled_module
+    nb = compiled_module()
+    if nb is None:
+        return closest_point_reference(x, xf, is_tri, rs0, tol, maxiter)
+    x = np.ascontiguousarray(x, dtype=float)
+    m = len(x)
+    is_tri = np.ascontiguousarray(np.broadcast_to(np.asarray(is_tri, dtype=bool), (m,)))
+    rs = facet_centre_rs(is_tri) if rs0 is None else np.array(rs0, dtype=float)
+    rs = np.ascontiguousarray(rs.reshape(m, 2))
+    conv = np.zeros(m, dtype=bool)
+    nb.closest_point_pairs(x, np.ascontiguousarray(xf, dtype=float), is_tri, rs, float(tol),
+                           int(maxiter), conv)
+    return rs, conv
+
+
+def closest_point_reference(x: np.ndarray, xf: np.ndarray, is_tri: np.ndarray, rs0=None,
+                            tol: float = 1e-12, maxiter: int = 30):
+    """:func:`closest_point` in numpy, vectorised over the points (the reference and the
+    fallback of the compiled loop)."""
     x = np.asarray(x, dtype=float)
     m = len(x)
     is_tri = np.broadcast_to(np.asarray(is_tri, dtype=bool), (m,))

@@ -32,7 +32,7 @@ from scipy.spatial import cKDTree
 from . import geometry as G
 
 __all__ = ["FacetCloud", "closest_point_search", "ray_search", "nearest_on_surface",
-           "compiled_available"]
+           "compiled_available", "compiled_module"]
 
 _STATE = {"tried": False, "mod": None}
 
@@ -48,6 +48,12 @@ def compiled_available() -> bool:
         _STATE["tried"] = True
         _STATE["mod"] = kernels.load_compiled(_build, "compiled contact search")
     return _STATE["mod"] is not None
+
+
+def compiled_module():
+    """The compiled search module (:mod:`._search_numba`) when :func:`compiled_available`,
+    else None."""
+    return _STATE["mod"] if compiled_available() else None
 
 
 def _build():
@@ -68,6 +74,11 @@ def _smoke(nb):
         f, rs, g = _ray_search_compiled(nb, p, n, cloud, 0.01, 1.0, False, pairs)
         if f[0] != 0 or abs(g[0] + 0.1) > 1e-12:
             raise RuntimeError("compiled ray search gives a wrong answer")
+    rs, conv = np.zeros((1, 2)), np.zeros(1, dtype=bool)
+    nb.closest_point_pairs(np.array([[0.25, 0.75, 0.3]]), xf, np.zeros(1, dtype=bool), rs,
+                           1e-12, 30, conv)
+    if not conv[0] or abs(rs[0, 0] + 0.5) > 1e-12 or abs(rs[0, 1] - 0.5) > 1e-12:
+        raise RuntimeError("compiled closest-point projection gives a wrong answer")
 
 
 class FacetCloud:
