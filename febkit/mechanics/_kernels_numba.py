@@ -192,15 +192,16 @@ def mooney_rivlin_point(code, mp, F, a0, sig, D, stiff):
 
 
 @njit(**opts)
-def mooney_rivlin_lanes(oF, L, mp, pointwise, pbar, stiff, Fb, sb, Db, bl, tl, cl, Jl, pl,
-                        kl):
+def mooney_rivlin_lanes(oF, L, mp, pointwise, pbar, stiff, Fb, sb, Db, bl, tl, cl, ql, Jl,
+                        pl, kl):
     """:func:`mooney_rivlin_point` (code 3) plus the volumetric terms — the three-field
     pressure ``pbar``, or U'(J) at the point when ``pointwise`` (as
     :func:`add_pointwise_volumetric`) — for the ``L`` elements of a batch side by side, from
     F at ``Fb[oF + (3i + j)·NB + l]`` into ``sb`` (σ) and ``Db`` (c). Every element's
     operations are the scalar functions', in their order, so the result is the same bit for
     bit while the loops over the batch vectorise. Scratch: bl, tl, cl (6·NB) hold b̃, τ̄ and
-    the row sums of c̄; Jl, pl, kl (NB) hold J, the pressure and its tangent term."""
+    the row sums of c̄, ql (2·NB) tr τ̄ and a projection term; Jl, pl, kl (NB) hold J, the
+    pressure and its tangent term."""
     B = U(_BATCH)
     c1, c2 = mp[0], mp[1]
     for l in range(L):
@@ -307,32 +308,37 @@ def mooney_rivlin_lanes(oF, L, mp, pointwise, pbar, stiff, Fb, sb, Db, bl, tl, c
         v = h * (b3 * b2 + b4 * b5)
         Db[U(29) * B + l] += v
         Db[U(34) * B + l] += v
-    # the deviatoric projection (dev_project), then the volumetric terms
+    # the deviatoric projection (dev_project), then the volumetric terms. Per element: the
+    # row sums of c̄ (cl), tr τ̄ and (1:c̄:1)/9 − (2/9) tr τ̄ (ql), and each row's term
+    # ⅓ (c̄:1)_I + ⅔ (dev τ̄)_I (into bl: b̃ is no longer needed)
     for I in range(6):
         oI = U(I) * B
         o0 = U(6 * I) * B
         for l in range(L):
             cl[oI + l] = Db[o0 + l] + Db[o0 + B + l] + Db[o0 + U(2) * B + l]
+    for l in range(L):
+        ql[l] = tl[l] + tl[B + l] + tl[U(2) * B + l]
+        ql[B + l] = (cl[l] + cl[B + l] + cl[U(2) * B + l]) / 9.0 - (2.0 / 9.0) * ql[l]
+    for I in range(6):
+        oI = U(I) * B
+        for l in range(L):
+            sI = (tl[oI + l] - ql[l] / 3.0) if I < 3 else tl[oI + l]
+            bl[oI + l] = cl[oI + l] / 3.0 + (2.0 / 3.0) * sI
     for I in range(6):
         oI = U(I) * B
         for K in range(6):
             oK = U(K) * B
             o = U(6 * I + K) * B
             for l in range(L):
-                t0, t1, t2 = tl[l], tl[B + l], tl[U(2) * B + l]
-                tr = t0 + t1 + t2
                 v = Db[o + l]
                 if K < 3:
-                    v -= cl[oI + l] / 3.0 + (2.0 / 3.0) * ((tl[oI + l] - tr / 3.0) if I < 3
-                                                           else tl[oI + l])
+                    v -= bl[oI + l]
                 if I < 3:
-                    v -= cl[oK + l] / 3.0 + (2.0 / 3.0) * ((tl[oK + l] - tr / 3.0) if K < 3
-                                                           else tl[oK + l])
+                    v -= bl[oK + l]
                     if K < 3:
-                        v += ((cl[l] + cl[B + l] + cl[U(2) * B + l]) / 9.0
-                              - (2.0 / 9.0) * tr)
+                        v += ql[B + l]
                 if I == K:
-                    v += (2.0 / 3.0) * tr * (1.0 if I < 3 else 0.5)
+                    v += (2.0 / 3.0) * ql[l] * (1.0 if I < 3 else 0.5)
                 v = v * (1.0 / Jl[l])
                 if I < 3 and K < 3:
                     v += kl[l]
@@ -654,6 +660,7 @@ def _batch(e0, code, mp, dN, w, J0inv, detJ0, V, x, a0, lam, three_field, stiff,
     bl = np.empty(6 * NB)
     tl = np.empty(6 * NB)
     cl = np.empty(6 * NB)
+    ql = np.empty(2 * NB)
     Jl = np.empty(NB)
     pl = np.empty(NB)
     kl = np.empty(NB)
@@ -743,7 +750,7 @@ def _batch(e0, code, mp, dN, w, J0inv, detJ0, V, x, a0, lam, three_field, stiff,
         if code == 3:
             # Mooney-Rivlin side by side (the benchmark's and the knee cartilage's material)
             mooney_rivlin_lanes(U(9 * q * NB), L, mp, not three_field, pbar, stiff, Fb, sb, Db,
-                                bl, tl, cl, Jl, pl, kl)
+                                bl, tl, cl, ql, Jl, pl, kl)
             for l in range(nl):
                 for t in range(9):
                     sigma[e0 + l, q, t // 3, t % 3] = sb[t * NB + l]

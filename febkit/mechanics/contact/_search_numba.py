@@ -497,7 +497,7 @@ def closest_point_pairs(x, xf, is_tri, rs, tol, maxiter, conv):
             F0 = (t00 * d0 + t02 * d2) + t01 * d1
             F1 = (t10 * d0 + t12 * d2) + t11 * d1
             if tri:
-                c = (0.0 * d0 + 0.0 * d2) + 0.0 * d1
+                c = 0.0                     # flat: y,rs = 0 (numpy's ±0 changes no A entry)
             else:
                 # y,rs = Σ ∂²N_b/∂r∂s y_b, ∂²N/∂r∂s = ±¼
                 z0 = 0.25 * X[0, 0] + -0.25 * X[1, 0] + 0.25 * X[2, 0] + -0.25 * X[3, 0]
