@@ -41,3 +41,11 @@ def test_tightened_model_scales_only_the_tolerances():
         if k not in ("dtol", "etol", "rtol"):
             assert s1[k] == s0[k], k
     assert given.output.logfile == []                       # no data files written
+
+
+@needs_shared
+def test_unknown_problem_is_a_clear_error(capsys):
+    with pytest.raises(SystemExit) as e:
+        _tool().main(["co99"])
+    assert e.value.code == 2
+    assert "no FEBio reference problem co99" in capsys.readouterr().err

@@ -61,6 +61,12 @@ def main(argv=None):
                     help="node-on-facet contact re-projects with the exact closest point "
                          "(febkit solve --exact-projection) in every run")
     a = ap.parse_args(argv)
+    inputs = SHARED / "febio-reference" / "inputs"
+    missing = [n for n in a.names if not (inputs / f"{n}.feb").is_file()
+               or not (SHARED / "febio-reference" / "results" / n).is_dir()]
+    if missing:
+        ap.error(f"no FEBio reference problem {', '.join(missing)} in {inputs.parent} "
+                 "(expected inputs/NAME.feb and results/NAME/)")
     print("| problem | tolerances | term | steps | iters | vs FEBio du | ds | vs febkit as given du "
           "| ds | wall s |")
     print("|---|---|---|---|---|---|---|---|---|---|")
