@@ -740,6 +740,8 @@ def _batch(e0, code, mp, dN, w, J0inv, detJ0, V, x, a0, lam, three_field, stiff,
             pbar[l] = lam[e] / Jb + pU
             Jbar[e] = Jb
             pout[e] = pbar[l]
+            # the mean-dilatation stiffness factor of the kdil term below
+            kdil[l] = (d2U - lam[e] / (Jb * Jb)) / V[e]
     for t in range(nd * NB):
         feb[t] = 0.0
     if stiff:
@@ -843,11 +845,6 @@ def _batch(e0, code, mp, dN, w, J0inv, detJ0, V, x, a0, lam, three_field, stiff,
                                                + Gb[oa2 + l] * Xb[x2 + l])
     if stiff and three_field:
         # mean-dilatation term kdil (∫∇·δu)(∫∇·Δu), ∫∇N dv per element
-        for l in range(nl):
-            e = e0 + l
-            Jb = Jbar[e]
-            pU, d2U = volumetric(int(mp[8]), mp[7], Jb)
-            kdil[l] = (d2U - lam[e] / (Jb * Jb)) / V[e]
         for t in range(nd * NB):
             gv[t] = 0.0
         for q in range(nq):

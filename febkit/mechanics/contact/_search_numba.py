@@ -488,6 +488,10 @@ def closest_point_pairs(x, xf, is_tri, rs, tol, maxiter, conv):
         e1 = max(X[0, 1], X[1, 1], X[2, 1], X[3, 1]) - min(X[0, 1], X[1, 1], X[2, 1], X[3, 1])
         e2 = max(X[0, 2], X[1, 2], X[2, 2], X[3, 2]) - min(X[0, 2], X[1, 2], X[2, 2], X[3, 2])
         scale = max(np.sqrt(e0 * e0 + e1 * e1 + e2 * e2), 1e-300)
+        # y,rs = Σ ∂²N_b/∂r∂s y_b of the bilinear quad (∂²N/∂r∂s = ±¼), constant on the facet
+        z0 = 0.25 * X[0, 0] + -0.25 * X[1, 0] + 0.25 * X[2, 0] + -0.25 * X[3, 0]
+        z1 = 0.25 * X[0, 1] + -0.25 * X[1, 1] + 0.25 * X[2, 1] + -0.25 * X[3, 1]
+        z2 = 0.25 * X[0, 2] + -0.25 * X[1, 2] + 0.25 * X[2, 2] + -0.25 * X[3, 2]
         r, s = rs[p, 0], rs[p, 1]
         conv[p] = False
         for _ in range(maxiter):
@@ -496,14 +500,8 @@ def closest_point_pairs(x, xf, is_tri, rs, tol, maxiter, conv):
             # numpy's einsum adds a length-3 contraction as (p0 + p2) + p1: so here
             F0 = (t00 * d0 + t02 * d2) + t01 * d1
             F1 = (t10 * d0 + t12 * d2) + t11 * d1
-            if tri:
-                c = 0.0                     # flat: y,rs = 0 (numpy's ±0 changes no A entry)
-            else:
-                # y,rs = Σ ∂²N_b/∂r∂s y_b, ∂²N/∂r∂s = ±¼
-                z0 = 0.25 * X[0, 0] + -0.25 * X[1, 0] + 0.25 * X[2, 0] + -0.25 * X[3, 0]
-                z1 = 0.25 * X[0, 1] + -0.25 * X[1, 1] + 0.25 * X[2, 1] + -0.25 * X[3, 1]
-                z2 = 0.25 * X[0, 2] + -0.25 * X[1, 2] + 0.25 * X[2, 2] + -0.25 * X[3, 2]
-                c = (d0 * z0 + d2 * z2) + d1 * z1
+            # flat triangles: y,rs = 0 (numpy's ±0 there changes no A entry)
+            c = 0.0 if tri else (d0 * z0 + d2 * z2) + d1 * z1
             A00 = (t00 * t00 + t02 * t02) + t01 * t01
             A01 = ((t00 * t10 + t02 * t12) + t01 * t11) - c
             A10 = ((t10 * t00 + t12 * t02) + t11 * t01) - c
