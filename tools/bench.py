@@ -15,8 +15,11 @@ jobs were running), so the ratio is indicative only. The machine load (1-min loa
 before and after is printed: other jobs share this machine.
 
 Throughput: internal force + tangent of a structured hex8 Mooney-Rivlin block in the
-three-field formulation (domain evaluation + assembly of K through the scatter map + assembly
-of the force vector), DOF/s = equations / seconds, median of 3 after one warm-up evaluation.
+three-field formulation, evaluated and assembled as the solver does it for a symmetric linear
+solver (the compiled kernel adds each element's upper triangle straight into the matrix's
+upper-triangle storage) + the force vector; DOF/s = equations / seconds, median of 5 after a
+warm-up. The element-matrix path (Ke written out, scattered into the full matrix) is timed
+alternately with it.
 """
 from __future__ import annotations
 
@@ -89,6 +92,12 @@ def structured_hex8(nx: int, ny: int, nz: int, h: float = 0.1):
 
 
 def throughput(ne_target: int = 100_000, runs: int = 5) -> dict:
+    """The solver's reformation work on a structured hex8 block: the internal force and the
+    tangent evaluated and the tangent assembled as the solver does it for a symmetric linear
+    solver — by the compiled kernel straight into the upper-triangle storage
+    (``UpperLayout.target``) — plus the force vector. Also, alternately in the same runs,
+    the element-matrix path (``Ke`` written out, then scattered into the full matrix), the
+    one used without the compiled kernels or for an unsymmetric solver."""
     import numpy as np
 
     try:
@@ -111,24 +120,44 @@ def throughput(ne_target: int = 100_000, runs: int = 5) -> dict:
     pat = SparsePattern.from_elements([lm], n=3 * len(X))
     t_setup = time.perf_counter() - t0
     x = (X + 0.01 * np.sin(3.0 * X[:, ::-1]))[conn]
-    r = dom.evaluate(x, True)                          # warm-up (loads the compiled kernel)
-    data = pat.zeros()
-    pat.assemble_matrix(0, r.Ke, out=data)            # (and colours the elements, once)
-    del r
-    t_all, t_eval, t_res, c_all = [], [], [], []
-    for _ in range(runs):
-        data[:] = 0.0
-        c0 = time.process_time()
-        t0 = time.perf_counter()
+    layout = pat.upper_layout()
+    none = np.zeros(0, np.int64)
+    direct = dom.can_assemble() and layout.target(0, layout.zeros(), none) is not None
+
+    def solver_path():
+        if not direct:
+            data = layout.zeros()
+            r = dom.evaluate(x, True)
+            layout.assemble_matrix(0, r.Ke, data)
+        else:
+            data = layout.zeros()
+            r = dom.evaluate(x, True, assemble=layout.target(0, data, none))
+        assemble_vector(lm, r.fe, pat.n)
+        return data
+
+    def element_matrix_path():
+        data = pat.zeros()
         r = dom.evaluate(x, True)
         t1 = time.perf_counter()
         pat.assemble_matrix(0, r.Ke, out=data)
         assemble_vector(lm, r.fe, pat.n)
-        t2 = time.perf_counter()
+        return t1
+
+    t0 = time.perf_counter()
+    solver_path()                                     # warm-up: compiled code, colours, maps
+    element_matrix_path()
+    t_first = time.perf_counter() - t0
+    t_all, t_full, t_eval, t_res, c_all = [], [], [], [], []
+    for _ in range(runs):
+        c0 = time.process_time()
+        t0 = time.perf_counter()
+        solver_path()
+        t_all.append(time.perf_counter() - t0)
         c_all.append(time.process_time() - c0)
-        t_all.append(t2 - t0)
+        t0 = time.perf_counter()
+        t1 = element_matrix_path()
+        t_full.append(time.perf_counter() - t0)
         t_eval.append(t1 - t0)
-        del r
         t0 = time.perf_counter()
         r = dom.evaluate(x, False)
         assemble_vector(lm, r.fe, pat.n)
@@ -136,10 +165,11 @@ def throughput(ne_target: int = 100_000, runs: int = 5) -> dict:
         del r
     t = statistics.median(t_all)
     return {"ne": len(conn), "ndof": pat.n, "domain": type(dom).__name__,
-            "kernel": getattr(dom, "_kernel_spec", lambda: None)() is not None, "threads": _threads(kernels),
-            "setup_s": t_setup, "eval_s": statistics.median(t_eval), "total_s": t,
-            "residual_s": statistics.median(t_res), "dof_per_s": pat.n / t,
-            "cpu_s": statistics.median(c_all)}
+            "kernel": getattr(dom, "_kernel_spec", lambda: None)() is not None,
+            "threads": _threads(kernels), "direct": direct,
+            "setup_s": t_setup, "first_s": t_first, "total_s": t, "dof_per_s": pat.n / t,
+            "full_s": statistics.median(t_full), "eval_s": statistics.median(t_eval),
+            "residual_s": statistics.median(t_res), "cpu_s": statistics.median(c_all)}
 
 
 def _threads(kernels):
@@ -193,12 +223,17 @@ def main(argv=None):
         d = throughput(a.ne)
         print(f"\nassembly throughput, hex8 Mooney-Rivlin {d['domain']} (numba kernel: "
               f"{d['kernel']}, {d['threads']} thread(s)), {d['ne']} elements, {d['ndof']} DOF:")
-        print(f"  force + tangent + assembly {d['total_s']:.3f} s (evaluation alone "
-              f"{d['eval_s']:.3f} s) -> {d['dof_per_s']:.3g} DOF/s;  force only "
-              f"{d['residual_s']:.3f} s -> {d['ndof'] / d['residual_s']:.3g} DOF/s;  one-time "
-              f"setup (domain + pattern/scatter map) {d['setup_s']:.2f} s\n"
-              f"  CPU time of force + tangent + assembly (all threads): {d['cpu_s']:.3f} s "
-              f"(wall ≈ CPU / threads on an idle machine)")
+        how = ("straight from the kernel into the upper triangle" if d["direct"] else
+               "element matrices into the upper triangle")
+        print(f"  force + tangent + assembly as the solver does it ({how}): {d['total_s']:.3f} s "
+              f"-> {d['dof_per_s']:.3g} DOF/s (median of 5)\n"
+              f"  through written-out element matrices into the full matrix: {d['full_s']:.3f} s "
+              f"-> {d['ndof'] / d['full_s']:.3g} DOF/s (evaluation alone {d['eval_s']:.3f} s)\n"
+              f"  force only {d['residual_s']:.3f} s -> {d['ndof'] / d['residual_s']:.3g} DOF/s;  "
+              f"one-time setup (domain + pattern/scatter map) {d['setup_s']:.2f} s, first "
+              f"evaluations (maps, colours) {d['first_s']:.2f} s\n"
+              f"  CPU time of the solver's force + tangent + assembly (all threads): "
+              f"{d['cpu_s']:.3f} s (wall ≈ CPU / threads on an idle machine)")
     print(f"\n# load average after: {os.getloadavg()[0]:.2f}; host speed reference: "
           f"{host_reference():.3f} s for one np.sort of 4M doubles (single-threaded; "
           "compare runs taken at similar values)")

@@ -618,15 +618,39 @@ def kernel(code, mp, dN, w, J0inv, detJ0, V, x, a0, lam, three_field, stiff,
     method), in parallel over batches of ``_BATCH`` elements (:func:`_batch`)."""
     ne = x.shape[0]
     nbatch = (ne + _BATCH - 1) // _BATCH
+    mu = np.zeros((0, 1), np.int32)
+    none = np.zeros(0, np.int64)
     for ib in prange(nbatch):
-        _batch(ib * _BATCH, code, mp, dN, w, J0inv, detJ0, V, x, a0, lam, three_field, stiff,
-               fe, Ke, sigma, Jout, Jbar, pout)
+        _batch(ib * _BATCH, min(ne, (ib + 1) * _BATCH), code, mp, dN, w, J0inv, detJ0, V, x,
+               a0, lam, three_field, stiff, fe, Ke, sigma, Jout, Jbar, pout, mu, Jbar, none)
+
+
+@njit(parallel=True, **opts)
+def kernel_assemble(code, mp, dN, w, J0inv, detJ0, V, x, a0, lam, three_field, stiff,
+                    fe, Ke, sigma, Jout, Jbar, pout, mu, out, keep, chunk, order, starts):
+    """:func:`kernel` with the stiffness added straight into a symmetric matrix's
+    upper-triangle storage ``out``: ``out[mu[e, t]] += Ke[e, r, c]`` for the t-th local pair
+    r ≤ c in row order (positions ≥ len(out) dropped), so the element matrices are never
+    written out — except those of the elements with ``keep[e] ≥ 0``, which go to
+    ``Ke[keep[e]]`` (the solver needs them for prescribed displacements). The elements run
+    in chunks of ``chunk`` (a multiple of the batch), one colour of chunks at a time
+    (``order``/``starts`` as in :func:`scatter_add_colored`), so no two threads add into one
+    position."""
+    ne = x.shape[0]
+    for c in range(starts.shape[0] - 1):
+        for t in prange(starts[c], starts[c + 1]):
+            k = order[t]
+            lo, hi = k * chunk, min(ne, (k + 1) * chunk)
+            for e0 in range(lo, hi, _BATCH):
+                _batch(e0, min(hi, e0 + _BATCH), code, mp, dN, w, J0inv, detJ0, V, x, a0, lam,
+                       three_field, stiff, fe, Ke, sigma, Jout, Jbar, pout, mu, out, keep)
 
 
 @njit(**opts)
-def _batch(e0, code, mp, dN, w, J0inv, detJ0, V, x, a0, lam, three_field, stiff,
-           fe, Ke, sigma, Jout, Jbar, pout):
-    """Elements e0 … e0 + _BATCH − 1 of :func:`kernel`. A function of its own: with the
+def _batch(e0, e1, code, mp, dN, w, J0inv, detJ0, V, x, a0, lam, three_field, stiff,
+           fe, Ke, sigma, Jout, Jbar, pout, mu, out, keep):
+    """Elements e0 … e1 − 1 (at most _BATCH) of :func:`kernel` or :func:`kernel_assemble`
+    (``mu`` with rows: add the stiffness into ``out``). A function of its own: with the
     batch written out inside the parallel loop, numba's parfor analysis took the first
     compilation from 29 to 42 s (no difference in speed). Batch arrays are flat and indexed
     with unsigned offsets (``U``): numba's negative-index wraparound of a signed offset would
@@ -637,7 +661,7 @@ def _batch(e0, code, mp, dN, w, J0inv, detJ0, V, x, a0, lam, three_field, stiff,
     pp = 1 if a0.shape[0] > 1 else 0          # per-point fibres, or one for all
     NB = _BATCH
     B = U(NB)
-    nl = min(NB, ne - e0)
+    nl = min(NB, e1 - e0)
     L = U(nl)
     xb = np.empty(nd * NB)                # [(3a + i)·NB + l]
     Jt = np.empty(9 * NB)                 # [(3i + k)·NB + l]
@@ -865,7 +889,29 @@ def _batch(e0, code, mp, dN, w, J0inv, detJ0, V, x, a0, lam, three_field, stiff,
         e = e0 + l
         for r in range(nd):
             fe[e, r] = feb[r * NB + l]
-    if stiff:
+    if stiff and mu.shape[0] > 0:
+        # into the upper-triangle storage, element by element: in each position the elements
+        # add up in element order, as a scatter of the written-out matrices would (kept
+        # bit for bit); 8 elements at a time measured slower
+        n = out.shape[0]
+        for l in range(nl):
+            e = e0 + l
+            t = 0
+            for r in range(nd):
+                for c in range(r, nd):
+                    p = mu[e, t]
+                    t += 1
+                    if p < n:
+                        out[p] += Kb[(r * nd + c) * NB + l]
+            ek = keep[e]
+            if ek >= 0:
+                for r in range(nd):
+                    c0 = r - r % 3
+                    for c in range(c0):
+                        Ke[ek, r, c] = Kb[(c * nd + r) * NB + l]
+                    for c in range(c0, nd):
+                        Ke[ek, r, c] = Kb[(r * nd + c) * NB + l]
+    elif stiff:
         # the upper node blocks, mirrored into the lower ones, 8 elements at a time (a cache
         # line of each batch row): one element at a time, the hex8's 576 lines (36 kB) would
         # not stay in the L1 cache between elements
@@ -927,13 +973,15 @@ def chunk_colors(lm, chunk, ncolor_max):
 
 
 @njit(parallel=True, cache=True, nogil=True)
-def scatter_add_colored(m, Ke, rows, chunk, order, starts, out):
+def scatter_add_colored(m, Ke, rows, chunk, order, starts, via, out):
     """out[m[i, r, c]] += Ke[rows[i], r, c] (positions ≥ len(out) dropped), in parallel over
     the element chunks of one colour at a time (``order`` lists the chunks colour by colour,
     ``starts`` the colour boundaries; chunk k = elements k·chunk … (k+1)·chunk − 1), so no
     two threads add into one position. ``rows`` maps the map's element i to its row of Ke
-    (an empty array = identity)."""
+    (an empty array = identity); ``via`` (non-empty) maps the positions first
+    (out[via[m[i, r, c]]], positions ≥ len(via) dropped)."""
     n = out.shape[0]
+    nv = via.shape[0]
     ne, nd1, nd2 = m.shape[0], m.shape[1], m.shape[2]
     ident = rows.shape[0] == 0
     for c in range(starts.shape[0] - 1):
@@ -944,18 +992,24 @@ def scatter_add_colored(m, Ke, rows, chunk, order, starts, out):
                 for r in range(nd1):
                     for j in range(nd2):
                         p = m[i, r, j]
+                        if nv > 0:
+                            p = via[p] if p < nv else n
                         if p < n:
                             out[p] += Ke[e, r, j]
 
 
 @njit(cache=True, nogil=True)
-def scatter_add(m, Ke, out):
-    """out[m[e, i, j]] += Ke[e, i, j], skipping positions ≥ len(out) (the dump slot)."""
+def scatter_add(m, Ke, via, out):
+    """out[m[e, i, j]] += Ke[e, i, j], skipping positions ≥ len(out) (the dump slot);
+    ``via`` (non-empty) maps the positions first, as in :func:`scatter_add_colored`."""
     n = out.shape[0]
+    nv = via.shape[0]
     mf = m.reshape(-1)
     kf = Ke.reshape(-1)
     for t in range(mf.shape[0]):
         p = mf[t]
+        if nv > 0:
+            p = via[p] if p < nv else n
         if p < n:
             out[p] += kf[t]
 

@@ -234,15 +234,21 @@ class ElasticSolidDomain:
         return self.material.stress(F, a0)
 
     # ------------------------------------------------------------------------------------
-    def evaluate(self, x: np.ndarray, stiffness: bool = True) -> DomainResult:
+    def evaluate(self, x: np.ndarray, stiffness: bool = True, assemble=None) -> DomainResult:
         """Internal forces, (optionally) stiffness and Gauss-point stresses at ``x``
-        (ne, nn, 3). Raises :class:`NegativeJacobian` if det F ≤ 0 at any point."""
+        (ne, nn, 3). Raises :class:`NegativeJacobian` if det F ≤ 0 at any point.
+
+        ``assemble`` (an :class:`febkit.solver.assembly.UpperTarget`, only where
+        :meth:`can_assemble`): the stiffness goes straight into that matrix storage, and
+        ``Ke`` of the result holds only the target's kept elements."""
         x = np.asarray(x, dtype=float)
         if x.shape != self.X.shape:
             raise ValueError(f"x must have shape {self.X.shape}, got {x.shape}")
         spec = self._kernel_spec()
+        if assemble is not None and (spec is None or not stiffness):
+            raise ValueError("direct assembly needs the compiled kernel and stiffness=True")
         if spec is not None:
-            return self._evaluate_kernel(x, stiffness, spec)
+            return self._evaluate_kernel(x, stiffness, spec, assemble)
         ne, nq, nn = self.ne, self.element_type.nqp, self.element_type.nn
         fe = np.empty((ne, 3 * nn))
         Ke = np.empty((ne, 3 * nn, 3 * nn)) if stiffness else None
@@ -270,6 +276,11 @@ class ElasticSolidDomain:
                                    ~(Jall[bad] > 0.0))
         return self._finish(DomainResult(fe, Ke, sigma, Jall), extra)
 
+    def can_assemble(self) -> bool:
+        """Whether :meth:`evaluate` can add its stiffness straight into a matrix (the
+        compiled kernel serves this domain)."""
+        return self._kernel_spec() is not None
+
     def _kernel_spec(self):
         """(code, params) of the fused kernel for this domain, or None (numpy path)."""
         if self.use_kernels is False:
@@ -283,7 +294,7 @@ class ElasticSolidDomain:
             return None
         return s[:2]
 
-    def _evaluate_kernel(self, x, stiffness, spec):
+    def _evaluate_kernel(self, x, stiffness, spec, assemble=None):
         from . import kernels
         code, params = spec
         et = self.element_type
@@ -297,7 +308,7 @@ class ElasticSolidDomain:
         fe, Ke, sigma, J, Jbar, p = kernels.evaluate_block(
             code, params, et.dN, et.weights, self.J0inv, self.detJ0, self.V,
             np.ascontiguousarray(x), a0, lam, self.three_field, stiffness,
-            buffers=self._buffers if reuse else None)
+            buffers=self._buffers if reuse else None, assemble=assemble)
         bad = np.nonzero(~(J > 0.0).all(axis=1))[0]
         if len(bad):
             raise NegativeJacobian(bad, "current", np.fmin.reduce(J[bad], axis=1), ~(J[bad] > 0.0))

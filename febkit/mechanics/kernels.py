@@ -27,6 +27,9 @@ __all__ = ["available", "material_spec", "evaluate_block", "element_colors", "sc
 
 _STATE = {"tried": False, "ok": False, "fn": None}
 
+#: elements per batch of the compiled kernel (``_kernels_numba._BATCH``)
+BATCH = 64
+
 # material codes
 NEO_HOOKEAN, ISO_ELASTIC, COUPLED_MR, MOONEY_RIVLIN, TIMR, OGDEN, OGDEN_UNCONSTRAINED = range(7)
 
@@ -98,12 +101,16 @@ def available() -> bool:
 
 
 def evaluate_block(code, params, dN, w, J0inv, detJ0, V, x, a0, lam, three_field, stiffness,
-                   buffers=None):
+                   buffers=None, assemble=None):
     """Run the fused kernel. Returns ``(fe, Ke or None, sigma, J, Jbar, p)`` (Jbar/p are
     (ne,) arrays, meaningful for the three-field domain only). ``buffers``: a dict in which
     the fe, Ke, sigma and J arrays are kept and reused by the next call with the same
     shapes (saves allocating — and the kernel first touching — ~0.5 GB per reformation on
-    a 100k-element block); the arrays returned are then overwritten by that call."""
+    a 100k-element block); the arrays returned are then overwritten by that call.
+
+    ``assemble`` (with ``stiffness``): a :class:`febkit.solver.assembly.UpperTarget`; the
+    stiffness is then added straight into its upper-triangle storage (``kernel_assemble``)
+    and the Ke returned holds only the matrices of its ``kept`` elements, in that order."""
     fn = _STATE["fn"]
     ne, nn, _ = x.shape
     nq = dN.shape[0]
@@ -117,7 +124,10 @@ def evaluate_block(code, params, dN, w, J0inv, detJ0, V, x, a0, lam, three_field
         return a
 
     fe = out("fe", (ne, 3 * nn))
-    Ke = out("Ke", (ne, 3 * nn, 3 * nn)) if stiffness else np.empty((1, 1, 1))
+    if stiffness and assemble is not None:
+        Ke = out("Ke_kept", (len(assemble.kept), 3 * nn, 3 * nn))
+    else:
+        Ke = out("Ke", (ne, 3 * nn, 3 * nn)) if stiffness else np.empty((1, 1, 1))
     sigma = out("sigma", (ne, nq, 3, 3))
     J = out("J", (ne, nq))
     Jbar = np.empty(ne)
@@ -125,10 +135,15 @@ def evaluate_block(code, params, dN, w, J0inv, detJ0, V, x, a0, lam, three_field
     if a0 is None:
         a0 = np.zeros((1, 1, 3))
     c = np.ascontiguousarray
-    fn(int(code), c(params, dtype=np.float64), c(dN, dtype=np.float64), c(w, dtype=np.float64),
-       c(J0inv), c(detJ0), c(V), c(x, dtype=np.float64), c(a0, dtype=np.float64), c(lam),
-       bool(three_field), bool(stiffness),
-       fe, Ke, sigma, J, Jbar, p)
+    args = (int(code), c(params, dtype=np.float64), c(dN, dtype=np.float64),
+            c(w, dtype=np.float64), c(J0inv), c(detJ0), c(V), c(x, dtype=np.float64),
+            c(a0, dtype=np.float64), c(lam), bool(three_field), bool(stiffness),
+            fe, Ke, sigma, J, Jbar, p)
+    if stiffness and assemble is not None:
+        a = assemble
+        _STATE["assemble"](*args, a.mu, a.out, a.keep, a.chunk, a.order, a.starts)
+    else:
+        fn(*args)
     return fe, (Ke if stiffness else None), sigma, J, Jbar, p
 
 
@@ -146,6 +161,9 @@ def element_colors(lm, chunk=None):
     if chunk is None:
         import numba
         chunk = max(256, -(-lm.shape[0] // (16 * numba.get_num_threads())))
+        # whole element batches of the kernel, so that the kernel can assemble in the same
+        # chunks (kernel_assemble) and add up in the same order as this scatter
+        chunk = -(-chunk // BATCH) * BATCH
     color, nc = _STATE["colors"](lm, int(chunk), 63)
     if nc < 0:
         return None
@@ -154,24 +172,29 @@ def element_colors(lm, chunk=None):
     return int(chunk), order, starts
 
 
-def scatter_add(m, Ke, out, rows=None, colors=None) -> bool:
+def scatter_add(m, Ke, out, rows=None, colors=None, via=None) -> bool:
     """``out[m[i]] += Ke[rows[i]]`` (rows None: ``Ke[i]``; positions ≥ len(out) dropped) with
     the compiled loop — in parallel over the elements of one colour at a time when
-    ``colors`` (from :func:`element_colors` of the map's elements) is given. Returns False
-    (doing nothing) when the kernels are unavailable or the arrays do not fit it."""
+    ``colors`` (from :func:`element_colors` of the map's elements) is given. ``via``: the
+    positions are mapped through it first (``out[via[m[i]]]``; positions ≥ len(via)
+    dropped). Returns False (doing nothing) when the kernels are unavailable or the arrays
+    do not fit it."""
     if not available():
         return False
     if (Ke.dtype != np.float64 or out.dtype != np.float64 or not Ke.flags.c_contiguous
             or not m.flags.c_contiguous or not out.flags.c_contiguous or m.dtype.kind != "i"):
         return False
+    via = np.zeros(0, m.dtype) if via is None else np.ascontiguousarray(via, dtype=m.dtype)
     if colors is not None:
         r = np.zeros(0, np.int64) if rows is None else np.ascontiguousarray(rows, np.int64)
-        _STATE["scatter_colored"](m, Ke, r, colors[0], colors[1], colors[2], out)
+        _STATE["scatter_colored"](m, Ke, r, colors[0], colors[1], colors[2],
+                                  via, out)
         return True
     if rows is not None:
         return False
-    _STATE["scatter"](m, Ke, out)
+    _STATE["scatter"](m, Ke, via, out)
     return True
+
 
 
 def block_positions(indptr, indices, lm, dump, dtype):
@@ -207,9 +230,11 @@ def _build():
     from . import _kernels_numba as nb
 
     set_threads()
+    assert nb._BATCH == BATCH
     # make sure the library actually compiles/loads here (raises otherwise)
     _smoke(nb.kernel)
     _STATE["scatter"] = nb.scatter_add
+    _STATE["assemble"] = nb.kernel_assemble
     _STATE["scatter_colored"] = nb.scatter_add_colored
     _STATE["colors"] = nb.chunk_colors
     _STATE["positions"] = nb.block_positions

@@ -20,13 +20,22 @@ Conventions
 * Patterns are immutable.  Contact changes the pattern: build a new one with
   :meth:`SparsePattern.union` (element blocks keep their index, the new couplings are added as
   more blocks and/or loose ``(rows, cols)`` pairs); the element maps are remapped, not rebuilt.
+* A symmetric solver factors the upper triangle only (:func:`febkit.solver.linear.
+  symmetric_triangle`). :class:`UpperLayout` assembles that triangle directly — a full
+  element matrix through the scatter map and a position map (the entries of the lower
+  triangle dropped), or, from the compiled kernel, only each element matrix's own upper
+  triangle (:class:`UpperTarget`: half the additions, and the element matrices are never
+  stored). Either way each stored entry receives the same terms in the same order as when
+  the full matrix is assembled and its upper triangle taken, so the factored matrix is the
+  same bit for bit.
 """
 from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["SparsePattern", "PrescribedEquations", "assemble_vector"]
+__all__ = ["SparsePattern", "UpperLayout", "UpperTarget", "PrescribedEquations",
+           "assemble_vector"]
 
 
 def _as_lm(lm) -> np.ndarray:
@@ -151,6 +160,7 @@ class SparsePattern:
         self._diag = None
         self._colors = {}         # block -> (order, starts) for the parallel scatter, or None
         self._keys = None         # (nnz,) row·n + column, sorted (for with_blocks)
+        self._upper_layout = None
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -406,6 +416,8 @@ class SparsePattern:
         out._rows, out._upper, out._diag, out._keys = self._rows, self._upper, self._diag, \
             self._keys
         out._colors = {b: c for b, c in self._colors.items() if b < nkeep}
+        if self._upper_layout is not None:
+            out._upper_layout = self._upper_layout.for_pattern(out, nkeep)
         return out
 
     def _lookup(self, b, itype):
@@ -553,14 +565,7 @@ class SparsePattern:
     # ------------------------------------------------------------------ matrices
     def csr(self, data) -> sp.csr_matrix:
         """A ``scipy.sparse.csr_matrix`` sharing this pattern's arrays and ``data`` (no copy)."""
-        data = np.asarray(data, dtype=float)
-        if data.shape != (self.nnz,):
-            raise ValueError(f"data must have shape ({self.nnz},), got {data.shape}")
-        A = sp.csr_matrix((self.n, self.n))
-        A.data, A.indices, A.indptr = data, self.indices, self.indptr
-        A.has_sorted_indices = True
-        A.has_canonical_format = True
-        return A
+        return _csr(self.n, self.indptr, self.indices, data)
 
     def _upper_info(self):
         if self._upper is None:
@@ -571,19 +576,160 @@ class SparsePattern:
             self._upper = (idx, ptr, self.indices[idx])
         return self._upper
 
+    def upper_layout(self) -> "UpperLayout":
+        """The upper-triangle storage of this structure (built once, shared with the
+        patterns :meth:`with_blocks` derives)."""
+        if self._upper_layout is None:
+            self._upper_layout = UpperLayout(self)
+        return self._upper_layout
+
     def upper(self, data) -> sp.csr_matrix:
         """Upper triangle (diagonal included) of the matrix ``data`` as CSR (data gathered,
         pattern arrays cached: repeated calls give the same indptr/indices objects)."""
         idx, ptr, ind = self._upper_info()
-        A = sp.csr_matrix((self.n, self.n))
-        A.data, A.indices, A.indptr = np.asarray(data, float)[idx], ind, ptr
-        A.has_sorted_indices = True
-        A.has_canonical_format = True
-        return A
+        return _csr(self.n, ptr, ind, np.asarray(data, float)[idx])
 
     def __repr__(self):
         return (f"SparsePattern(n={self.n}, nnz={self.nnz}, blocks={self.nblocks}, "
                 f"dofs_per_node={self.dofs_per_node})")
+
+
+class UpperLayout:
+    """The upper triangle (diagonal included) of a :class:`SparsePattern`'s structure, in
+    CSR storage with entries in the full structure's order, and the assembly into it.
+
+    ``full_to_upper[p]``: the upper-storage position of the full structure's entry p, or
+    ``nnz`` (dropped) for an entry below the diagonal. A symmetric solver given
+    :meth:`csr` factors exactly what it factors of the full matrix (its upper triangle).
+    """
+
+    def __init__(self, pattern: SparsePattern):
+        idx, ptr, ind = pattern._upper_info()
+        self.n = pattern.n
+        self.indptr, self.indices = ptr, ind
+        self.nnz = int(len(ind))
+        itype = pattern.indices.dtype if self.nnz < 2**31 - 1 else np.dtype(np.int64)
+        f2u = np.full(pattern.nnz, self.nnz, dtype=itype)
+        f2u[idx] = np.arange(self.nnz, dtype=itype)
+        self.full_to_upper = f2u
+        self._pattern = pattern
+        self._sym = None          # full position -> upper position of it or its transpose
+        self._maps = {}           # block -> (ne, nd(nd+1)/2) map of UpperTarget
+
+    def for_pattern(self, pattern: SparsePattern, nkeep: int) -> "UpperLayout":
+        """This layout for a pattern of the same structure whose first ``nkeep`` blocks are
+        this one's (see :meth:`SparsePattern.with_blocks`)."""
+        new = object.__new__(UpperLayout)
+        new.__dict__.update(self.__dict__)
+        new._pattern = pattern
+        new._maps = {b: m for b, m in self._maps.items() if b < nkeep}
+        return new
+
+    def zeros(self) -> np.ndarray:
+        return np.zeros(self.nnz)
+
+    def csr(self, data) -> sp.csr_matrix:
+        """The upper-triangle matrix with values ``data`` (nnz,), sharing this layout's
+        structure arrays."""
+        return _csr(self.n, self.indptr, self.indices, data)
+
+    def assemble_matrix(self, block: int, Ke, out, rows=None) -> np.ndarray:
+        """Add the upper-triangle entries of the full element matrices ``Ke`` of the
+        pattern's ``block`` into ``out`` (nnz,) (``rows`` as in
+        :meth:`SparsePattern.assemble_matrix`)."""
+        from ..mechanics import kernels
+
+        pat = self._pattern
+        m = pat.scatter_map(block)
+        Ke = np.asarray(Ke, dtype=float)
+        if rows is not None and Ke.ndim != 3:
+            Ke = Ke.reshape(Ke.shape[0], *m.shape[1:])
+        if kernels.available():
+            colors = pat._block_colors(block)
+            if kernels.scatter_add(m, Ke, out, rows=rows, colors=colors, via=self.full_to_upper):
+                return out
+            Kr = Ke if rows is None else np.ascontiguousarray(Ke[rows])
+            if kernels.scatter_add(m, Kr, out, via=self.full_to_upper):
+                return out
+        if rows is not None:
+            Ke = Ke[rows]
+        via = np.append(self.full_to_upper, self.nnz)          # the dump slot stays dropped
+        out += np.bincount(via[m.ravel()], weights=Ke.ravel(), minlength=self.nnz + 1)[:self.nnz]
+        return out
+
+    def _symmetric_positions(self):
+        """(nnz_full + 1,) the upper position of each full entry or of its transpose (the
+        last slot: the dump), or None when the structure is not symmetric."""
+        if self._sym is None:
+            pat = self._pattern
+            f2u = self.full_to_upper
+            lower = np.flatnonzero(f2u == self.nnz)
+            U = sp.csr_matrix((np.arange(1, self.nnz + 1, dtype=np.int64), self.indices,
+                               self.indptr), shape=(self.n, self.n))
+            L = sp.tril(U.T.tocsr(), -1, format="csr")
+            L.sort_indices()
+            ok = (L.nnz == len(lower) and np.array_equal(L.indices, pat.indices[lower])
+                  and np.array_equal(np.repeat(np.arange(self.n), np.diff(L.indptr)),
+                                     pat.rows[lower]))
+            if not ok:
+                self._sym = False
+            else:
+                sym = np.empty(pat.nnz + 1, dtype=f2u.dtype)
+                sym[:-1] = f2u
+                sym[lower] = L.data - 1
+                sym[-1] = self.nnz
+                self._sym = sym
+        return None if self._sym is False else self._sym
+
+    def target(self, block: int, out: np.ndarray, kept) -> "UpperTarget | None":
+        """What :func:`febkit.mechanics.kernels.evaluate_block` needs to add the pattern's
+        ``block`` straight into ``out``, keeping the element matrices of the elements
+        ``kept`` — or None when the block cannot be assembled that way (the compiled
+        kernels absent, too small a block to be coloured, an unsymmetric structure)."""
+        from ..mechanics import kernels
+
+        pat = self._pattern
+        colors = pat._block_colors(block) if kernels.available() else None
+        if colors is None or colors[0] % kernels.BATCH:
+            return None
+        mu = self._maps.get(block)
+        if mu is None:
+            sym = self._symmetric_positions()
+            if sym is None:
+                return None
+            m = pat.scatter_map(block)
+            r, c = np.triu_indices(m.shape[1])
+            mu = np.ascontiguousarray(sym[m[:, r, c]])
+            self._maps[block] = mu
+        return UpperTarget(mu, out, kept, *colors)
+
+
+class UpperTarget:
+    """An element block's stiffness to be added by the compiled kernel straight into an
+    upper-triangle storage ``out``: ``mu[e, t]`` is the position of the t-th pair r ≤ c (row
+    by row) of element e's matrix, ``nnz`` = dropped; the elements run in the block's
+    colour chunks (``chunk``, ``order``, ``starts``, see
+    :func:`febkit.mechanics.kernels.element_colors`). The matrices of the elements
+    ``kept`` are still returned (in that order), ``keep[e]`` being e's row among them or −1."""
+
+    def __init__(self, mu, out, kept, chunk, order, starts):
+        self.mu, self.out = mu, out
+        self.kept = np.asarray(kept, dtype=np.int64)
+        self.keep = np.full(len(mu), -1, dtype=np.int64)
+        self.keep[self.kept] = np.arange(len(self.kept))
+        self.chunk, self.order, self.starts = int(chunk), order, starts
+
+
+def _csr(n, indptr, indices, data) -> sp.csr_matrix:
+    """An n × n ``csr_matrix`` on the given canonical structure and ``data`` (no copies)."""
+    data = np.asarray(data, dtype=float)
+    if data.shape != indices.shape:
+        raise ValueError(f"data must have shape ({len(indices)},), got {data.shape}")
+    A = sp.csr_matrix((n, n))
+    A.data, A.indices, A.indptr = data, indices, indptr
+    A.has_sorted_indices = True
+    A.has_canonical_format = True
+    return A
 
 
 class PrescribedEquations:

@@ -228,11 +228,15 @@ class Problem:
         return out
 
     # ------------------------------------------------------------------ evaluation
-    def evaluate(self, x, stiffness: bool):
-        """Element force vectors (and stiffness) of every block at current positions x (nn, 3)."""
+    def evaluate(self, x, stiffness: bool, assemble=None):
+        """Element force vectors (and stiffness) of every block at current positions x (nn, 3).
+        ``assemble``: per block None or an :class:`febkit.solver.assembly.UpperTarget` that
+        the block's stiffness goes straight into (its result's Ke then holds only the
+        target's kept elements)."""
         out = []
-        for b in self.blocks:
-            out.append(evaluate_block(b, x[b.conn], stiffness))
+        for k, b in enumerate(self.blocks):
+            t = assemble[k] if assemble is not None and k < len(assemble) else None
+            out.append(evaluate_block(b, x[b.conn], stiffness, t))
         return out
 
     def element_kinematics(self):
@@ -270,11 +274,12 @@ class BlockResult:
     stress: np.ndarray
 
 
-def evaluate_block(b: Block, x, stiffness: bool) -> BlockResult:
+def evaluate_block(b: Block, x, stiffness: bool, assemble=None) -> BlockResult:
     """The one place that calls the domain kernels (febkit.mechanics.domains)."""
     from ..mechanics.domains import NegativeJacobian
     try:
-        r = b.domain.evaluate(x, stiffness=stiffness)
+        r = (b.domain.evaluate(x, stiffness=stiffness) if assemble is None else
+             b.domain.evaluate(x, stiffness=stiffness, assemble=assemble))
     except NegativeJacobian as e:
         bad = np.atleast_1d(getattr(e, "elements", [0]))
         ids = b.ids[bad[:3]]

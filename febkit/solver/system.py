@@ -97,6 +97,7 @@ class MechanicsSystem:
         self.u_trial = self.u0.copy()
         self.results = None
         self.reactions = None
+        self.direct = None
 
     # -------------------------------------------------------------- sparsity
     def _contact_maps(self):
@@ -220,16 +221,22 @@ class MechanicsSystem:
 
     def _residual_at(self, u, stiffness=False):
         x = self.p.X + u.reshape(-1, 3)
-        res = self.p.evaluate(x, stiffness)
-        fint = np.zeros(3 * self.nn)
-        for b, r in zip(self.p.blocks, res):
-            np.add.at(fint, b.lm.ravel(), r.fe.ravel())
-        # contact: search/projection on FEBio's schedule, then forces as internal forces
-        kcontact, ksym = [], []
+        # contact: search/projection on FEBio's schedule (before the domains: a direct
+        # assembly needs the pattern, which follows the contact couplings)
+        contact = []
         for c in self.contacts:
             if c.update(x, self.iteration):
                 self.cache["contact_maps"] = None
-            for lm, (fe, Ke) in zip(c.dof_blocks(), c.evaluate(x, stiffness)):
+            contact.append((c, list(zip(c.dof_blocks(), c.evaluate(x, stiffness)))))
+        self.direct = self._direct_assembly() if stiffness else None
+        res = self.p.evaluate(x, stiffness, self.direct.targets if self.direct else None)
+        fint = np.zeros(3 * self.nn)
+        for b, r in zip(self.p.blocks, res):
+            np.add.at(fint, b.lm.ravel(), r.fe.ravel())
+        # the contact forces as internal forces
+        kcontact, ksym = [], []
+        for c, blocks in contact:
+            for lm, (fe, Ke) in blocks:
                 m = lm >= 0
                 np.add.at(fint, lm[m], fe[m])
                 kcontact.append(Ke)
@@ -270,13 +277,49 @@ class MechanicsSystem:
         self.base = Ui.copy()
         self.iteration += 1
 
+    #: element blocks at least this large are assembled by the compiled kernel straight into
+    #: the symmetric solver's upper-triangle storage (the size from which they are coloured
+    #: for a parallel scatter anyway, SparsePattern.PARALLEL_MIN_ELEMENTS)
+    DIRECT_MIN_ELEMENTS = SparsePattern.PARALLEL_MIN_ELEMENTS
+
+    def _direct_assembly(self):
+        """The plan of a reformation that assembles the symmetric solver's upper triangle
+        directly (:class:`febkit.solver.assembly.UpperLayout`): its storage, and for the
+        leading element blocks that can — no rigid nodes, the compiled kernel, large
+        enough — a target the kernel adds the block's stiffness into, keeping only the
+        matrices of the elements with prescribed DOFs (for F_d). Blocks after the first
+        that cannot are assembled from their element matrices, in block order as before,
+        so every entry sums the same terms in the same order. None for an unsymmetric
+        solver."""
+        if not self.cache["solver"].symmetric:
+            return None
+        pattern = self._pattern()
+        layout = pattern.upper_layout()
+        data = layout.zeros()
+        presc = np.zeros(self.ng + 1, dtype=bool)            # the last slot: no DOF (−1)
+        presc[self.presc_dofs] = True
+        targets = []
+        for m, b in zip(self.maps, self.p.blocks):
+            if not (m.all_pure and m.n >= self.DIRECT_MIN_ELEMENTS and b.domain.can_assemble()):
+                break
+            kept = np.flatnonzero(presc[m.g_pure].any(axis=1))
+            t = layout.target(len(targets), data, kept)
+            if t is None:
+                break
+            targets.append(t)
+        return _Direct(layout, data, targets)
+
     def _stiffness_blocks(self):
         """((matrices, rows), generalised index) pairs aligned with the pattern's blocks (the
         block's element matrices are ``matrices[rows]``, rows None = all), and per block
         whether its tangent is symmetric."""
         out, sym = [], []
         nb = len(self.p.blocks)
-        for m, r in zip(self.maps[:nb], self.results):
+        nd = len(self.direct.targets) if self.direct is not None else 0
+        for k, (m, r) in enumerate(zip(self.maps[:nb], self.results)):
+            if k < nd:          # assembled already; Ke holds the kept elements' matrices
+                out.append(((r.Ke, None), m.g_pure[self.direct.targets[k].kept]))
+                continue
             out += list(zip(m.matrices(r.Ke, self.C), m.generalised_indices()))
         for m, Kf in zip(self.maps[nb:], self.kpress):
             out += list(zip(m.matrices(Kf, self.C), m.generalised_indices()))
@@ -292,11 +335,20 @@ class MechanicsSystem:
         self._residual_at(self.u_trial, stiffness=True)
         blocks, sym = self._stiffness_blocks()
         pattern = self._pattern()
-        data = pattern.zeros()
         solver_sym = self.cache["solver"].symmetric
-        for k, (((Kb, rows), _), s) in enumerate(zip(blocks, sym)):
-            pattern.assemble_matrix(k, symmetric_storage(Kb, s, solver_sym), out=data, rows=rows)
-        K = pattern.csr(data)
+        if self.direct is not None:
+            layout, data, nd = self.direct.layout, self.direct.data, len(self.direct.targets)
+            for k, (((Kb, rows), _), s) in enumerate(zip(blocks, sym)):
+                if k >= nd:
+                    layout.assemble_matrix(k, symmetric_storage(Kb, s, solver_sym), data,
+                                           rows=rows)
+            K = layout.csr(data)
+        else:
+            data = pattern.zeros()
+            for k, (((Kb, rows), _), s) in enumerate(zip(blocks, sym)):
+                pattern.assemble_matrix(k, symmetric_storage(Kb, s, solver_sym), out=data,
+                                        rows=rows)
+            K = pattern.csr(data)
         try:
             self._linear("factor", K)
         except Exception as e:   # a factorisation failure ends the increment
@@ -388,6 +440,13 @@ class MechanicsSystem:
         self.p.body_reactions = reac
         for c in self.contacts:
             c.accept(self.x)
+
+
+class _Direct:
+    """A reformation's direct assembly (:meth:`MechanicsSystem._direct_assembly`)."""
+
+    def __init__(self, layout, data, targets):
+        self.layout, self.data, self.targets = layout, data, targets
 
 
 def augmentation_rows(c) -> list:
