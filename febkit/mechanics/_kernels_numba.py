@@ -676,6 +676,7 @@ def _batch(e0, e1, code, mp, dN, w, J0inv, detJ0, V, x, a0, lam, three_field, st
     Xb = np.empty(18 * NB)                # (D·B_b)[I, k]·dv: [(6k + I)·NB + l]
     Tb = np.empty(3 * NB)                 # σ·∇N_b dv
     geo = np.empty(NB)
+    Tt = np.empty(8 * mu.shape[1])         # 8 elements' upper triangles (direct)
     dq = np.empty(NB)
     feb = np.empty(nd * NB)
     Kb = np.empty(nd * nd * NB)           # [(r·nd + c)·NB + l], node blocks a ≤ b
@@ -908,17 +909,30 @@ def _batch(e0, e1, code, mp, dN, w, J0inv, detJ0, V, x, a0, lam, three_field, st
     if stiff and mu.shape[0] > 0:
         # into the upper-triangle storage, element by element: in each position the elements
         # add up in element order, as a scatter of the written-out matrices would (kept
-        # bit for bit); 8 elements at a time measured slower
+        # bit for bit; entry by entry across 8 elements measured slower). Each 8 elements'
+        # upper triangles are first copied out of the batch (one cache line of each batch
+        # row) into Tt, so the scatter reads them contiguously: 6 % less kernel time than
+        # reading the batch rows 512 bytes apart
         n = out.shape[0]
-        for l in range(nl):
-            e = e0 + l
+        nt = mu.shape[1]
+        for l0 in range(0, nl, 8):
+            l1 = min(l0 + 8, nl)
             t = 0
             for r in range(nd):
                 for c in range(r, nd):
-                    p = mu[e, t]
+                    ob = U((r * nd + c) * NB)
+                    for l in range(l0, l1):
+                        Tt[(l - l0) * nt + t] = Kb[ob + U(l)]
                     t += 1
+            for l in range(l0, l1):
+                e = e0 + l
+                ot = (l - l0) * nt
+                for t in range(nt):
+                    p = mu[e, t]
                     if p < n:
-                        out[p] += Kb[(r * nd + c) * NB + l]
+                        out[p] += Tt[ot + t]
+        for l in range(nl):
+            e = e0 + l
             ek = keep[e]
             if ek >= 0:
                 for r in range(nd):
