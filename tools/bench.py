@@ -168,6 +168,7 @@ def throughput(ne_target: int = 100_000, runs: int = 5) -> dict:
             "kernel": getattr(dom, "_kernel_spec", lambda: None)() is not None,
             "threads": _threads(kernels), "direct": direct,
             "setup_s": t_setup, "first_s": t_first, "total_s": t, "dof_per_s": pat.n / t,
+            "fastest_s": min(t_all),
             "full_s": statistics.median(t_full), "eval_s": statistics.median(t_eval),
             "residual_s": statistics.median(t_res), "cpu_s": statistics.median(c_all)}
 
@@ -226,7 +227,7 @@ def main(argv=None):
         how = ("straight from the kernel into the upper triangle" if d["direct"] else
                "element matrices into the upper triangle")
         print(f"  force + tangent + assembly as the solver does it ({how}): {d['total_s']:.3f} s "
-              f"-> {d['dof_per_s']:.3g} DOF/s (median of 5)\n"
+              f"-> {d['dof_per_s']:.3g} DOF/s (median of 5; fastest {d['fastest_s']:.3f} s)\n"
               f"  through written-out element matrices into the full matrix: {d['full_s']:.3f} s "
               f"-> {d['ndof'] / d['full_s']:.3g} DOF/s (evaluation alone {d['eval_s']:.3f} s)\n"
               f"  force only {d['residual_s']:.3f} s -> {d['ndof'] / d['residual_s']:.3g} DOF/s;  "
