@@ -181,7 +181,7 @@ def test_solve_with_direct_assembly_is_the_solve_without(tmp_path, colour_small_
 
     def spy(self):
         d = orig(self)
-        used.append(0 if d is None else len(d.targets))
+        used.append(0 if d is None else sum(t is not None for t in d.targets))
         return d
 
     monkeypatch.setattr(MechanicsSystem, "_direct_assembly", spy)
@@ -198,5 +198,67 @@ def test_solve_with_direct_assembly_is_the_solve_without(tmp_path, colour_small_
     assert set(ua) == {0} and set(ub) == {1} and len(ub) == a.reformations
     assert (a.iterations, a.time_steps, a.reformations) == (b.iterations, b.time_steps,
                                                             b.reformations)
+    np.testing.assert_array_equal(np.asarray(a.displacements(-1)), np.asarray(b.displacements(-1)))
+    np.testing.assert_array_equal(np.asarray(a.stresses(-1)), np.asarray(b.stresses(-1)))
+
+
+def layered_on_bone(tmp_path, n=7, layers=(2, 3)):
+    """Two Mooney-Rivlin cartilage layers on a fixed rigid bone block: the deep layer shares
+    nodes with the bone (its elements are condensed onto the rigid body), the top layer
+    does not; the top face is pressed down and sheared."""
+    from contact_models import FebBuilder, _control, hex_block as grid
+
+    nz = 1 + sum(layers)
+    xs = np.linspace(0.0, 1.0, n + 1)
+    X, conn, idx = grid(xs, xs, np.linspace(-0.2, 0.6, nz + 1))
+    b = FebBuilder()
+    b.add_nodes(X + 0.01 * np.sin(5.0 * X[:, ::-1]))
+    k = np.arange(len(conn)) // (n * n)                   # element layer, bottom up
+    b.material("bone", "rigid body", density=1, E=1000.0, v=0.3)
+    b.material("deep", "Mooney-Rivlin", density=1, c1=1.0, c2=0.1, k=50.0)
+    b.material("top", "Mooney-Rivlin", density=1, c1=0.6, c2=0.05, k=30.0)
+    b.part("bone", "bone", conn[k == 0])
+    b.part("deep", "deep", conn[(k >= 1) & (k <= layers[0])])
+    b.part("top", "top", conn[k > layers[0]])
+    b.nodeset("face", idx[-1])
+    lc = b.curve([(0, 0), (1, 1)])
+    b.prescribe("face", "z", -0.08, lc)
+    b.prescribe("face", "x", 0.03, lc)
+    b.fix("face", "y")
+    b.rigid_fixed("bone")
+    _control(b, 3, 1.0 / 3, symmetric_stiffness="symmetric")
+    p = tmp_path / "layered.feb"
+    p.write_text(b.text())
+    return p
+
+
+@needs_kernels
+def test_blocks_on_a_rigid_body_keep_the_order_of_assembly(tmp_path, colour_small_blocks,
+                                                           monkeypatch):
+    """The deep layer (rigid nodes) is assembled from its element matrices, the top layer
+    after it straight from the kernel: the same matrices and iterates to the last bit as
+    with element matrices throughout."""
+    path = layered_on_bone(tmp_path)
+    seen = []
+    orig = MechanicsSystem._direct_assembly
+
+    def spy(self):
+        d = orig(self)
+        seen.append(tuple(t is not None for t in d.targets))
+        return d
+
+    monkeypatch.setattr(MechanicsSystem, "_direct_assembly", spy)
+    out = {}
+    for mode, threshold in (("element matrices", 10**12), ("direct", 0)):
+        monkeypatch.setattr(MechanicsSystem, "DIRECT_MIN_ELEMENTS", threshold)
+        seen.clear()
+        model = febkit.read(path).to_model()
+        model.output.logfile = []
+        r = febkit.solve(model)
+        assert r.termination == "normal"
+        out[mode] = (r, set(seen))
+    (a, sa), (b, sb) = out["element matrices"], out["direct"]
+    assert sa == {(False, False)} and sb == {(False, True)}    # deep: rigid nodes; top: direct
+    assert (a.iterations, a.time_steps) == (b.iterations, b.time_steps)
     np.testing.assert_array_equal(np.asarray(a.displacements(-1)), np.asarray(b.displacements(-1)))
     np.testing.assert_array_equal(np.asarray(a.stresses(-1)), np.asarray(b.stresses(-1)))

@@ -20,7 +20,7 @@ from .assembly import SparsePattern
 from .dofs import BlockMap, DofMap
 from .linear import make_linear_solver
 from .nonlinear import StepFailed
-from .problem import Problem, StepBCs, _num
+from .problem import Problem, StepBCs, _num, evaluate_block
 
 
 def symmetric_storage(Ke: np.ndarray, symmetric_tangent: bool, symmetric_solver: bool):
@@ -228,8 +228,13 @@ class MechanicsSystem:
             if c.update(x, self.iteration):
                 self.cache["contact_maps"] = None
             contact.append((c, list(zip(c.dof_blocks(), c.evaluate(x, stiffness)))))
+        self.C = (self.dm.coefficients(x, np.array([b.r for b in self.p.bodies]))
+                  if self.dm.has_rigid else None)
         self.direct = self._direct_assembly() if stiffness else None
-        res = self.p.evaluate(x, stiffness, self.direct.targets if self.direct else None)
+        if self.direct is None:
+            res = self.p.evaluate(x, stiffness)
+        else:
+            res = self._evaluate_assembling(x)
         fint = np.zeros(3 * self.nn)
         for b, r in zip(self.p.blocks, res):
             np.add.at(fint, b.lm.ravel(), r.fe.ravel())
@@ -245,8 +250,6 @@ class MechanicsSystem:
         fsurf, kpress = self._surface_loads(x, stiffness)
         fext = self.fext_nodal + fsurf + (self._body_loads() if self.bcs.body else 0.0)
         self.results, self.kpress, self.fint, self.fext, self.x = res, kpress, fint, fext, x
-        self.C = (self.dm.coefficients(x, np.array([b.r for b in self.p.bodies]))
-                  if self.dm.has_rigid else None)
         Rg = self._to_generalised(fext - fint)
         self._rigid_loads(Rg)
         if not np.all(np.isfinite(Rg)):
@@ -284,13 +287,14 @@ class MechanicsSystem:
 
     def _direct_assembly(self):
         """The plan of a reformation that assembles the symmetric solver's upper triangle
-        directly (:class:`febkit.solver.assembly.UpperLayout`): its storage, and for the
-        leading element blocks that can — no rigid nodes, the compiled kernel, large
-        enough — a target the kernel adds the block's stiffness into, keeping only the
-        matrices of the elements with prescribed DOFs (for F_d). Blocks after the first
-        that cannot are assembled from their element matrices, in block order as before,
-        so every entry sums the same terms in the same order. None for an unsymmetric
-        solver."""
+        directly (:class:`febkit.solver.assembly.UpperLayout`): its storage, and per element
+        block either a target the compiled kernel adds the block's stiffness into —
+        blocks without rigid nodes, with the kernel, large enough; only the matrices of
+        elements with prescribed DOFs are kept (for F_d) — or None (the block's element
+        matrices are scattered as soon as it is evaluated). The blocks are evaluated and
+        assembled in order (:meth:`_evaluate_assembling`), so every entry sums the same
+        terms in the same order as the assembly of the full matrix did. None for an
+        unsymmetric solver."""
         if not self.cache["solver"].symmetric:
             return None
         pattern = self._pattern()
@@ -298,16 +302,31 @@ class MechanicsSystem:
         data = layout.zeros()
         presc = np.zeros(self.ng + 1, dtype=bool)            # the last slot: no DOF (−1)
         presc[self.presc_dofs] = True
-        targets = []
+        targets, first = [], []
+        j = 0                                                # the block's pattern block
         for m, b in zip(self.maps, self.p.blocks):
-            if not (m.all_pure and m.n >= self.DIRECT_MIN_ELEMENTS and b.domain.can_assemble()):
-                break
-            kept = np.flatnonzero(presc[m.g_pure].any(axis=1))
-            t = layout.target(len(targets), data, kept)
-            if t is None:
-                break
+            t = None
+            if m.all_pure and m.n >= self.DIRECT_MIN_ELEMENTS and b.domain.can_assemble():
+                t = layout.target(j, data, np.flatnonzero(presc[m.g_pure].any(axis=1)))
             targets.append(t)
-        return _Direct(layout, data, targets)
+            first.append(j)
+            j += len(m.pattern_blocks())
+        return _Direct(layout, data, targets, first, j)
+
+    def _evaluate_assembling(self, x):
+        """The element blocks' results at x, each block's stiffness added into the direct
+        plan's storage in block order: by the kernel, or from its element matrices right
+        after its evaluation."""
+        d = self.direct
+        res = []
+        for k, (m, b) in enumerate(zip(self.maps, self.p.blocks)):
+            t = d.targets[k]
+            r = evaluate_block(b, x[b.conn], True, t)
+            if t is None:
+                for i, (Kb, rows) in enumerate(m.matrices(r.Ke, self.C)):
+                    d.layout.assemble_matrix(d.first[k] + i, Kb, d.data, rows=rows)
+            res.append(r)
+        return res
 
     def _stiffness_blocks(self):
         """((matrices, rows), generalised index) pairs aligned with the pattern's blocks (the
@@ -315,10 +334,10 @@ class MechanicsSystem:
         whether its tangent is symmetric."""
         out, sym = [], []
         nb = len(self.p.blocks)
-        nd = len(self.direct.targets) if self.direct is not None else 0
         for k, (m, r) in enumerate(zip(self.maps[:nb], self.results)):
-            if k < nd:          # assembled already; Ke holds the kept elements' matrices
-                out.append(((r.Ke, None), m.g_pure[self.direct.targets[k].kept]))
+            t = self.direct.targets[k] if self.direct is not None else None
+            if t is not None:   # assembled by the kernel; Ke holds the kept elements' matrices
+                out.append(((r.Ke, None), m.g_pure[t.kept]))
                 continue
             out += list(zip(m.matrices(r.Ke, self.C), m.generalised_indices()))
         for m, Kf in zip(self.maps[nb:], self.kpress):
@@ -337,9 +356,10 @@ class MechanicsSystem:
         pattern = self._pattern()
         solver_sym = self.cache["solver"].symmetric
         if self.direct is not None:
-            layout, data, nd = self.direct.layout, self.direct.data, len(self.direct.targets)
+            # the element blocks are in already (_evaluate_assembling); loads and contact
+            layout, data, done = self.direct.layout, self.direct.data, self.direct.done
             for k, (((Kb, rows), _), s) in enumerate(zip(blocks, sym)):
-                if k >= nd:
+                if k >= done:
                     layout.assemble_matrix(k, symmetric_storage(Kb, s, solver_sym), data,
                                            rows=rows)
             K = layout.csr(data)
@@ -443,10 +463,14 @@ class MechanicsSystem:
 
 
 class _Direct:
-    """A reformation's direct assembly (:meth:`MechanicsSystem._direct_assembly`)."""
+    """A reformation's direct assembly (:meth:`MechanicsSystem._direct_assembly`): the
+    storage, per element block its kernel target or None and its first pattern block, and
+    the number of pattern blocks the element blocks make up (assembled during the
+    evaluation)."""
 
-    def __init__(self, layout, data, targets):
+    def __init__(self, layout, data, targets, first, done):
         self.layout, self.data, self.targets = layout, data, targets
+        self.first, self.done = first, done
 
 
 def augmentation_rows(c) -> list:
