@@ -187,14 +187,12 @@ def scatter_add(m, Ke, out, rows=None, colors=None, via=None) -> bool:
     via = np.zeros(0, m.dtype) if via is None else np.ascontiguousarray(via, dtype=m.dtype)
     if colors is not None:
         r = np.zeros(0, np.int64) if rows is None else np.ascontiguousarray(rows, np.int64)
-        _STATE["scatter_colored"](m, Ke, r, colors[0], colors[1], colors[2],
-                                  via, out)
+        _STATE["scatter_colored"](m, Ke, r, colors[0], colors[1], colors[2], via, out)
         return True
     if rows is not None:
         return False
     _STATE["scatter"](m, Ke, via, out)
     return True
-
 
 
 def block_positions(indptr, indices, lm, dump, dtype):

@@ -228,15 +228,11 @@ class Problem:
         return out
 
     # ------------------------------------------------------------------ evaluation
-    def evaluate(self, x, stiffness: bool, assemble=None):
-        """Element force vectors (and stiffness) of every block at current positions x (nn, 3).
-        ``assemble``: per block None or an :class:`febkit.solver.assembly.UpperTarget` that
-        the block's stiffness goes straight into (its result's Ke then holds only the
-        target's kept elements)."""
+    def evaluate(self, x, stiffness: bool):
+        """Element force vectors (and stiffness) of every block at current positions x (nn, 3)."""
         out = []
-        for k, b in enumerate(self.blocks):
-            t = assemble[k] if assemble is not None and k < len(assemble) else None
-            out.append(evaluate_block(b, x[b.conn], stiffness, t))
+        for b in self.blocks:
+            out.append(evaluate_block(b, x[b.conn], stiffness))
         return out
 
     def element_kinematics(self):
@@ -275,7 +271,9 @@ class BlockResult:
 
 
 def evaluate_block(b: Block, x, stiffness: bool, assemble=None) -> BlockResult:
-    """The one place that calls the domain kernels (febkit.mechanics.domains)."""
+    """The one place that calls the domain kernels (febkit.mechanics.domains). ``assemble``:
+    an :class:`febkit.solver.assembly.UpperTarget` the block's stiffness goes straight into
+    (the result's Ke then holds only the target's kept elements)."""
     from ..mechanics.domains import NegativeJacobian
     try:
         r = (b.domain.evaluate(x, stiffness=stiffness) if assemble is None else

@@ -323,8 +323,10 @@ class MechanicsSystem:
             t = d.targets[k]
             r = evaluate_block(b, x[b.conn], True, t)
             if t is None:
-                for i, (Kb, rows) in enumerate(m.matrices(r.Ke, self.C)):
+                mats = m.matrices(r.Ke, self.C)        # condensed once, kept for F_d
+                for i, (Kb, rows) in enumerate(mats):
                     d.layout.assemble_matrix(d.first[k] + i, Kb, d.data, rows=rows)
+                d.matrices[k] = mats
             res.append(r)
         return res
 
@@ -339,7 +341,10 @@ class MechanicsSystem:
             if t is not None:   # assembled by the kernel; Ke holds the kept elements' matrices
                 out.append(((r.Ke, None), m.g_pure[t.kept]))
                 continue
-            out += list(zip(m.matrices(r.Ke, self.C), m.generalised_indices()))
+            mats = self.direct.matrices.get(k) if self.direct is not None else None
+            if mats is None:
+                mats = m.matrices(r.Ke, self.C)
+            out += list(zip(mats, m.generalised_indices()))
         for m, Kf in zip(self.maps[nb:], self.kpress):
             out += list(zip(m.matrices(Kf, self.C), m.generalised_indices()))
         sym += [True] * len(out)
@@ -464,13 +469,14 @@ class MechanicsSystem:
 
 class _Direct:
     """A reformation's direct assembly (:meth:`MechanicsSystem._direct_assembly`): the
-    storage, per element block its kernel target or None and its first pattern block, and
-    the number of pattern blocks the element blocks make up (assembled during the
-    evaluation)."""
+    storage, per element block its kernel target or None and its first pattern block, the
+    number of pattern blocks the element blocks make up (assembled during the evaluation),
+    and the condensed matrices of the blocks assembled from element matrices."""
 
     def __init__(self, layout, data, targets, first, done):
         self.layout, self.data, self.targets = layout, data, targets
         self.first, self.done = first, done
+        self.matrices = {}        # block -> its (matrices, rows) as assembled
 
 
 def augmentation_rows(c) -> list:
