@@ -93,6 +93,7 @@ class BlockMap:
         self.pure = np.nonzero(~touch)[0]
         self.rig = np.nonzero(touch)[0]
         self.all_pure = len(self.rig) == 0
+        self._tmap = None
         # pure rows: node DOF d is generalised DOF d
         self.eq_pure = np.where(valid[self.pure], dm.eq[lm0[self.pure]], -1)
         self.g_pure = np.where(valid[self.pure], lm0[self.pure], -1)
@@ -142,11 +143,21 @@ class BlockMap:
 
     def rig_transform(self, C: np.ndarray) -> np.ndarray:
         """T (nr, k, W): node DOF i of a rigid-touching row = Σ_w T[i, w] · generalised DOF
-        ``g_rig[w]``."""
-        nr = len(self.rig)
-        T = np.zeros((nr, self.k, self.W + 1))
-        np.put_along_axis(T, self.pos_rig, self.rig_coefficients(C), axis=2)
-        return T[:, :, :self.W]
+        ``g_rig[w]`` (the coefficients :meth:`rig_coefficients` placed by ``pos_rig``; the
+        entries that land somewhere are found once, then each call is one gather)."""
+        nr, k, W = len(self.rig), self.k, self.W
+        if self._tmap is None:
+            lr = self.lm[self.rig]
+            pos = self.pos_rig                                 # (nr, k, 4)
+            land = (pos < W) & (lr[..., None] >= 0)
+            row = np.arange(nr)[:, None, None] * k + np.arange(k)[None, :, None]
+            flat = (row * (W + 1) + pos)[land]
+            src = (np.maximum(lr, 0)[..., None] * 4 + np.arange(4))[land]
+            self._tmap = (flat, src)
+        flat, src = self._tmap
+        T = np.zeros((nr, k, W + 1))
+        T.reshape(-1)[flat] = np.ascontiguousarray(C).reshape(-1)[src]
+        return T[:, :, :W]
 
     def add_vector(self, Rg: np.ndarray, fe: np.ndarray, C: np.ndarray | None, sign=1.0):
         """Rg[generalised] += sign · Tᵀ fe."""
