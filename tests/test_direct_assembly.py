@@ -175,31 +175,9 @@ def test_solve_with_direct_assembly_is_the_solve_without(tmp_path, colour_small_
                                                          monkeypatch):
     """A three-field Mooney-Rivlin block squeezed and sheared by prescribed displacements
     (F_d comes from the kept element matrices): the same iterates to the last bit."""
-    path = block_model(tmp_path)
-    used = []
-    orig = MechanicsSystem._direct_assembly
-
-    def spy(self):
-        d = orig(self)
-        used.append(0 if d is None else sum(t is not None for t in d.targets))
-        return d
-
-    monkeypatch.setattr(MechanicsSystem, "_direct_assembly", spy)
-    out = {}
-    for mode, threshold in (("element matrices", 10**12), ("direct", 0)):
-        monkeypatch.setattr(MechanicsSystem, "DIRECT_MIN_ELEMENTS", threshold)
-        used.clear()
-        model = febkit.read(path).to_model()
-        model.output.logfile = []
-        r = febkit.solve(model)
-        assert r.termination == "normal"
-        out[mode] = (r, list(used))
-    (a, ua), (b, ub) = out["element matrices"], out["direct"]
-    assert set(ua) == {0} and set(ub) == {1} and len(ub) == a.reformations
-    assert (a.iterations, a.time_steps, a.reformations) == (b.iterations, b.time_steps,
-                                                            b.reformations)
-    np.testing.assert_array_equal(np.asarray(a.displacements(-1)), np.asarray(b.displacements(-1)))
-    np.testing.assert_array_equal(np.asarray(a.stresses(-1)), np.asarray(b.stresses(-1)))
+    a, b = solve_both_ways(block_model(tmp_path), monkeypatch)
+    assert set(a.plans) == {(False,)} and set(b.plans) == {(True,)}
+    assert len(b.plans) == a.reformations
 
 
 def layered_on_bone(tmp_path, n=7, layers=(2, 3)):
@@ -238,27 +216,37 @@ def test_blocks_on_a_rigid_body_keep_the_order_of_assembly(tmp_path, colour_smal
     """The deep layer (rigid nodes) is assembled from its element matrices, the top layer
     after it straight from the kernel: the same matrices and iterates to the last bit as
     with element matrices throughout."""
-    path = layered_on_bone(tmp_path)
-    seen = []
+    a, b = solve_both_ways(layered_on_bone(tmp_path), monkeypatch)
+    assert set(a.plans) == {(False, False)}
+    assert set(b.plans) == {(False, True)}           # deep layer: rigid nodes; top: direct
+
+
+def solve_both_ways(path, monkeypatch):
+    """Solve ``path`` with element matrices throughout and with direct assembly wherever
+    it can be used; check they give the same iterates to the last bit. Each result's
+    ``plans`` lists, per reformation, which element blocks the kernel assembled."""
+    plans = []
     orig = MechanicsSystem._direct_assembly
 
     def spy(self):
         d = orig(self)
-        seen.append(tuple(t is not None for t in d.targets))
+        plans.append(tuple(t is not None for t in d.targets))
         return d
 
     monkeypatch.setattr(MechanicsSystem, "_direct_assembly", spy)
-    out = {}
-    for mode, threshold in (("element matrices", 10**12), ("direct", 0)):
+    out = []
+    for threshold in (10**12, 0):                        # element matrices, then direct
         monkeypatch.setattr(MechanicsSystem, "DIRECT_MIN_ELEMENTS", threshold)
-        seen.clear()
+        plans = []
         model = febkit.read(path).to_model()
         model.output.logfile = []
         r = febkit.solve(model)
         assert r.termination == "normal"
-        out[mode] = (r, set(seen))
-    (a, sa), (b, sb) = out["element matrices"], out["direct"]
-    assert sa == {(False, False)} and sb == {(False, True)}    # deep: rigid nodes; top: direct
-    assert (a.iterations, a.time_steps) == (b.iterations, b.time_steps)
+        r.plans = plans
+        out.append(r)
+    a, b = out
+    assert (a.iterations, a.time_steps, a.reformations) == (b.iterations, b.time_steps,
+                                                            b.reformations)
     np.testing.assert_array_equal(np.asarray(a.displacements(-1)), np.asarray(b.displacements(-1)))
     np.testing.assert_array_equal(np.asarray(a.stresses(-1)), np.asarray(b.stresses(-1)))
+    return a, b
