@@ -614,6 +614,7 @@ class UpperLayout:
         self.full_to_upper = f2u
         self._pattern = pattern
         self._sym = None          # full position -> upper position of it or its transpose
+        self._via = None          # full_to_upper and the dump slot (numpy path)
         self._maps = {}           # block -> (ne, nd(nd+1)/2) map of UpperTarget
 
     def for_pattern(self, pattern: SparsePattern, nkeep: int) -> "UpperLayout":
@@ -653,8 +654,10 @@ class UpperLayout:
                 return out
         if rows is not None:
             Ke = Ke[rows]
-        via = np.append(self.full_to_upper, self.nnz)          # the dump slot stays dropped
-        out += np.bincount(via[m.ravel()], weights=Ke.ravel(), minlength=self.nnz + 1)[:self.nnz]
+        if self._via is None:                                  # the dump slot stays dropped
+            self._via = np.append(self.full_to_upper, self.nnz)
+        out += np.bincount(self._via[m.ravel()], weights=Ke.ravel(),
+                           minlength=self.nnz + 1)[:self.nnz]
         return out
 
     def _symmetric_positions(self):
