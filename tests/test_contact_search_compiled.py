@@ -298,6 +298,16 @@ def _einsum_adds_three_as_02_1():
     return np.array_equal(np.einsum("...i,...i->...", a, b), (p[:, 0] + p[:, 2]) + p[:, 1])
 
 
+def random_pairs(rng, m, tri_frac, far):
+    """m points about ``far`` from m randomly warped unit facets (a fraction ``tri_frac`` of
+    them triangles): x (m, 3), xf (m, 4, 3), is_tri (m,)."""
+    base = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.0]])
+    xf = base[None] + 0.3 * rng.standard_normal((m, 4, 3))
+    tri = rng.random(m) < tri_frac
+    xf[tri, 3] = xf[tri, 2]
+    return xf.mean(axis=1) + far * rng.standard_normal((m, 3)), xf, tri
+
+
 @pytest.mark.parametrize("tri_frac,far", [(0.0, 0.3), (0.0, 3.0), (0.4, 0.3), (1.0, 1.0)])
 @pytest.mark.parametrize("start", ["centre", "given"])
 def test_closest_point_matches_the_numpy_reference(tri_frac, far, start):
@@ -307,11 +317,7 @@ def test_closest_point_matches_the_numpy_reference(tri_frac, far, start):
     whose Newton wanders for 30 iterations without converging."""
     rng = np.random.default_rng(int(10 * tri_frac + far))
     m = 3000
-    base = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.0]])
-    xf = base[None] + 0.3 * rng.standard_normal((m, 4, 3))
-    tri = rng.random(m) < tri_frac
-    xf[tri, 3] = xf[tri, 2]
-    x = xf.mean(axis=1) + far * rng.standard_normal((m, 3))
+    x, xf, tri = random_pairs(rng, m, tri_frac, far)
     rs0 = None if start == "centre" else rng.uniform(-1, 1, (m, 2))
     rs, conv = G.closest_point(x, xf, tri, rs0)
     rr, cr = G.closest_point_reference(x, xf, tri, rs0)
@@ -338,3 +344,42 @@ def test_closest_point_uses_compiled_path_unless_disabled(monkeypatch):
     rs2, conv2 = G.closest_point(x, xf, np.zeros(1, bool))
     assert calls == [1] and conv2[0]
     np.testing.assert_allclose(rs2, rs, atol=1e-14)
+
+
+@pytest.mark.parametrize("tri_frac,far", [(0.0, 0.3), (0.0, 3.0), (0.4, 0.3), (1.0, 1.0),
+                                          (0.5, 0.05)])
+def test_closest_point_on_facet_matches_the_numpy_reference(tri_frac, far):
+    """geometry.closest_point_on_facet (compiled edge and vertex fall-backs) against its numpy
+    reference: the same ρ, point and distance — bit for bit where numpy's einsum adds in the
+    order the compiled loop copies. Points near (far = 0.05) and far off the facets, quads
+    and triangles, so that interior, edge and vertex answers all occur."""
+    m = 3000
+    x, xf, tri = random_pairs(np.random.default_rng(int(10 * tri_frac + 7 * far)), m,
+                              tri_frac, far)
+    rs, q, d = G.closest_point_on_facet(x, xf, tri)
+    rr, qr, dr = G.closest_point_on_facet_reference(x, xf, tri)
+    interior = G.inside(rr, tri, 1e-12) & (np.abs(rr).max(axis=1) < 0.999)
+    assert 0 < interior.sum() < m                       # both kinds of answer occur
+    if _einsum_adds_three_as_02_1():
+        assert np.array_equal(rs, rr) and np.array_equal(q, qr) and np.array_equal(d, dr)
+    else:
+        np.testing.assert_allclose(d, dr, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(q, qr, atol=1e-12)
+
+
+def test_closest_point_on_facet_uses_compiled_path_unless_disabled(monkeypatch):
+    calls = []
+    real = G.closest_point_on_facet_reference
+    monkeypatch.setattr(G, "closest_point_on_facet_reference",
+                        lambda *a: calls.append(1) or real(*a))
+    xf = np.array([[[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.2]]] * 2)
+    x = np.array([[0.3, 0.6, 0.5], [2.0, 0.5, 0.0]])          # inside; beyond edge 1-2
+    rs, q, d = G.closest_point_on_facet(x, xf, np.zeros(2, bool))
+    assert calls == []
+    np.testing.assert_allclose(rs[1], [1.0, 0.0], atol=1e-15)
+    np.testing.assert_allclose(d[1], 1.0, atol=1e-15)
+    monkeypatch.setenv("FEBKIT_KERNELS", "numpy")
+    rs2, q2, d2 = G.closest_point_on_facet(x, xf, np.zeros(2, bool))
+    assert calls == [1]
+    np.testing.assert_allclose(rs2, rs, atol=1e-14)
+    np.testing.assert_allclose(d2, d, atol=1e-14)

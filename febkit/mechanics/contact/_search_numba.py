@@ -526,3 +526,65 @@ def closest_point_pairs(x, xf, is_tri, rs, tol, maxiter, conv):
                 break
         rs[p, 0] = r
         rs[p, 1] = s
+
+
+#: quad4 / tri3 vertex coordinates in (r, s) (geometry.QUAD_NODES_RS, TRI_NODES_RS)
+_QR = (-1.0, 1.0, 1.0, -1.0)
+_QS = (-1.0, -1.0, 1.0, 1.0)
+_TR = (0.0, 1.0, 0.0)
+_TS = (0.0, 0.0, 1.0)
+
+
+@njit(parallel=True, **opts)
+def restrict_to_facet(x, xf, is_tri, rs, conv, best_rs, q, dist):
+    """The facet-restricted closest point of :func:`.geometry.closest_point_on_facet`, point
+    by point in parallel, from the converged projections ``rs``/``conv``: the interior
+    solution if it lies on the facet, else the nearest point of the straight edges (vertices
+    included), in the numpy code's operation order. Writes ρ ``best_rs`` (m, 2), the point
+    ``q`` (m, 3) and the distance ``dist`` (m,)."""
+    m = x.shape[0]
+    for p in prange(m):
+        tri = is_tri[p]
+        r, s = rs[p, 0], rs[p, 1]
+        if tri:
+            on = r >= -0.0 and s >= -0.0 and r + s <= 1.0
+        else:
+            on = r >= -1.0 and r <= 1.0 and s >= -1.0 and s <= 1.0
+        ok = conv[p] and on
+        x0, x1, x2 = x[p, 0], x[p, 1], x[p, 2]
+        if ok:
+            y0, y1, y2, _, _, _, _, _, _ = _geom(xf, p, tri, r, s)
+            d0, d1, d2 = x0 - y0, x1 - y1, x2 - y2
+            bd2 = (d0 * d0 + d2 * d2) + d1 * d1
+        else:
+            bd2 = np.inf
+        br, bs = r, s
+        for ea in range(4):
+            eb = (ea + 1) % 4
+            if tri:
+                ia = 2 if ea == 3 else ea
+                ib = 0 if (ea == 2 or ea == 3) else eb
+            else:
+                ia, ib = ea, eb
+            a0, a1, a2 = xf[p, ia, 0], xf[p, ia, 1], xf[p, ia, 2]
+            e0, e1, e2 = xf[p, ib, 0] - a0, xf[p, ib, 1] - a1, xf[p, ib, 2] - a2
+            L2 = (e0 * e0 + e2 * e2) + e1 * e1
+            h0, h1, h2 = x0 - a0, x1 - a1, x2 - a2
+            t = ((h0 * e0 + h2 * e2) + h1 * e1) / (L2 if L2 > 0 else 1.0)
+            t = min(max(t, 0.0), 1.0)
+            c0, c1, c2 = x0 - (a0 + t * e0), x1 - (a1 + t * e1), x2 - (a2 + t * e2)
+            d2e = (c0 * c0 + c2 * c2) + c1 * c1
+            if (not ok) and d2e < bd2:
+                bd2 = d2e
+                if tri:
+                    ra, sa = _TR[min(ia, 2)], _TS[min(ia, 2)]
+                    rb, sb = _TR[min(ib, 2)], _TS[min(ib, 2)]
+                else:
+                    ra, sa, rb, sb = _QR[ia], _QS[ia], _QR[ib], _QS[ib]
+                br = ra + t * (rb - ra)
+                bs = sa + t * (sb - sa)
+        y0, y1, y2, _, _, _, _, _, _ = _geom(xf, p, tri, br, bs)
+        best_rs[p, 0] = br
+        best_rs[p, 1] = bs
+        q[p, 0], q[p, 1], q[p, 2] = y0, y1, y2
+        dist[p] = np.sqrt(bd2)

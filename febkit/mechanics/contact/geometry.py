@@ -39,7 +39,7 @@ import numpy as np
 __all__ = [
     "QUAD_NODES_RS", "TRI_NODES_RS", "shape", "facet_centre_rs", "surface_point",
     "tangents", "normal", "inside", "closest_point", "closest_point_reference",
-    "closest_point_on_facet",
+    "closest_point_on_facet", "closest_point_on_facet_reference",
     "ray_intersect", "ray_triangle_start", "ray_intersect_strict", "cross_matrix",
 ]
 
@@ -216,7 +216,28 @@ def closest_point_on_facet(x: np.ndarray, xf: np.ndarray, is_tri: np.ndarray):
     Interior Newton solution when it lies inside the facet; otherwise the closest point on the
     facet's (straight) edges, vertices included. Returns ρ (m, 2), the closest point (m, 3) and
     the distance (m,).
+
+    Compiled (``_search_numba.restrict_to_facet``, point by point) when the compiled contact
+    search is available, in :func:`closest_point_on_facet_reference`'s operation order;
+    that function otherwise.
     """
+    from .search import compiled_module
+    nb = compiled_module()
+    if nb is None:
+        return closest_point_on_facet_reference(x, xf, is_tri)
+    x = np.ascontiguousarray(x, dtype=float)
+    m = len(x)
+    is_tri = np.ascontiguousarray(np.broadcast_to(np.asarray(is_tri, dtype=bool), (m,)))
+    xf = np.ascontiguousarray(xf, dtype=float)
+    rs, conv = closest_point(x, xf, is_tri)
+    best_rs, q, dist = np.empty((m, 2)), np.empty((m, 3)), np.empty(m)
+    nb.restrict_to_facet(x, xf, is_tri, rs, conv, best_rs, q, dist)
+    return best_rs, q, dist
+
+
+def closest_point_on_facet_reference(x: np.ndarray, xf: np.ndarray, is_tri: np.ndarray):
+    """:func:`closest_point_on_facet` in numpy, vectorised over the points (the reference and
+    the fallback of the compiled loop)."""
     x = np.asarray(x, dtype=float)
     m = len(x)
     is_tri = np.broadcast_to(np.asarray(is_tri, dtype=bool), (m,))
