@@ -253,3 +253,14 @@ def test_rigid_touching_blocks_are_condensed_onto_their_generalised_dofs():
                     if dm.G[d, p] >= 0:
                         ref[dm.G[d, p]] += C[d, p] * fe[e, i]
     np.testing.assert_allclose(Rg, ref, atol=1e-12)
+    # the transform of other coefficients (bodies moved) through the placements found once
+    C2 = dm.coefficients(x + 0.1, rng.standard_normal((nb, 3)))
+    T2 = bm.rig_transform(C2)
+    for r, e in enumerate(bm.rig):
+        for i, d in enumerate(lm[e]):
+            want = np.zeros(bm.W)
+            if d >= 0:
+                for p in range(4):
+                    if dm.G[d, p] >= 0:
+                        want[list(bm.g_rig[r]).index(dm.G[d, p])] = C2[d, p]
+            np.testing.assert_array_equal(T2[r, i], want)

@@ -508,12 +508,14 @@ class SparsePattern:
                                    if len(lm) >= self.PARALLEL_MIN_ELEMENTS else None)
         return self._colors[block]
 
-    def assemble_matrix(self, block: int, Ke, out=None, rows=None) -> np.ndarray:
+    def assemble_matrix(self, block: int, Ke, out=None, rows=None, via=None) -> np.ndarray:
         """Add element matrices ``Ke`` (ne, nd, nd) of ``block`` into ``out`` (nnz,) and return
         it (a new array when ``out`` is None).  Rows/columns with negative lm are dropped.
         ``rows``: the block's elements are ``Ke[rows]`` (saves copying a subset of a larger
         Ke array). Large blocks are scattered in parallel, one colour of elements (no shared
-        equations) at a time, when the compiled kernels are available."""
+        equations) at a time, when the compiled kernels are available. ``via`` (nnz + 1,):
+        the positions of another storage ``out`` that this structure's positions (and its
+        dump slot, the last) go to, ``len(out)`` = dropped (:class:`UpperLayout`)."""
         m = self._maps[block]
         Ke = np.asarray(Ke, dtype=float)
         if rows is None:
@@ -532,13 +534,15 @@ class SparsePattern:
         from ..mechanics import kernels
         if kernels.available():
             colors = self._block_colors(block)
-            if kernels.scatter_add(m, Ke, out, rows=rows, colors=colors):
+            if kernels.scatter_add(m, Ke, out, rows=rows, colors=colors, via=via):
                 return out
         if rows is not None:
             Ke = Ke[rows]
-        if kernels.scatter_add(m, Ke, out):      # compiled loop straight into out (numba)
+        if kernels.scatter_add(m, Ke, out, via=via):    # compiled loop straight into out
             return out
-        out += np.bincount(m.ravel(), weights=Ke.ravel(), minlength=self.nnz + 1)[:self.nnz]
+        n = len(out)
+        pos = m.ravel() if via is None else via[m.ravel()]
+        out += np.bincount(pos, weights=Ke.ravel(), minlength=n + 1)[:n]
         return out
 
     def assemble_pairs(self, rows, cols, values, out=None) -> np.ndarray:
@@ -598,9 +602,10 @@ class UpperLayout:
     """The upper triangle (diagonal included) of a :class:`SparsePattern`'s structure, in
     CSR storage with entries in the full structure's order, and the assembly into it.
 
-    ``full_to_upper[p]``: the upper-storage position of the full structure's entry p, or
-    ``nnz`` (dropped) for an entry below the diagonal. A symmetric solver given
-    :meth:`csr` factors exactly what it factors of the full matrix (its upper triangle).
+    ``full_to_upper[p]`` (p ≤ the full structure's nnz, the last being its dump slot): the
+    upper-storage position of the full structure's entry p, or ``nnz`` (dropped) for an
+    entry below the diagonal and for the dump. A symmetric solver given :meth:`csr`
+    factors exactly what it factors of the full matrix (its upper triangle).
     """
 
     def __init__(self, pattern: SparsePattern):
@@ -609,12 +614,11 @@ class UpperLayout:
         self.indptr, self.indices = ptr, ind
         self.nnz = int(len(ind))
         itype = pattern.indices.dtype if self.nnz < 2**31 - 1 else np.dtype(np.int64)
-        f2u = np.full(pattern.nnz, self.nnz, dtype=itype)
+        f2u = np.full(pattern.nnz + 1, self.nnz, dtype=itype)
         f2u[idx] = np.arange(self.nnz, dtype=itype)
         self.full_to_upper = f2u
         self._pattern = pattern
         self._sym = None          # full position -> upper position of it or its transpose
-        self._via = None          # full_to_upper and the dump slot (numpy path)
         self._maps = {}           # block -> (ne, nd(nd+1)/2) map of UpperTarget
 
     def for_pattern(self, pattern: SparsePattern, nkeep: int) -> "UpperLayout":
@@ -638,27 +642,7 @@ class UpperLayout:
         """Add the upper-triangle entries of the full element matrices ``Ke`` of the
         pattern's ``block`` into ``out`` (nnz,) (``rows`` as in
         :meth:`SparsePattern.assemble_matrix`)."""
-        from ..mechanics import kernels
-
-        pat = self._pattern
-        m = pat.scatter_map(block)
-        Ke = np.asarray(Ke, dtype=float)
-        if rows is not None and Ke.ndim != 3:
-            Ke = Ke.reshape(Ke.shape[0], *m.shape[1:])
-        if kernels.available():
-            colors = pat._block_colors(block)
-            if kernels.scatter_add(m, Ke, out, rows=rows, colors=colors, via=self.full_to_upper):
-                return out
-            Kr = Ke if rows is None else np.ascontiguousarray(Ke[rows])
-            if kernels.scatter_add(m, Kr, out, via=self.full_to_upper):
-                return out
-        if rows is not None:
-            Ke = Ke[rows]
-        if self._via is None:                                  # the dump slot stays dropped
-            self._via = np.append(self.full_to_upper, self.nnz)
-        out += np.bincount(self._via[m.ravel()], weights=Ke.ravel(),
-                           minlength=self.nnz + 1)[:self.nnz]
-        return out
+        return self._pattern.assemble_matrix(block, Ke, out, rows=rows, via=self.full_to_upper)
 
     def _symmetric_positions(self):
         """(nnz_full + 1,) the upper position of each full entry or of its transpose (the
@@ -666,7 +650,7 @@ class UpperLayout:
         if self._sym is None:
             pat = self._pattern
             f2u = self.full_to_upper
-            lower = np.flatnonzero(f2u == self.nnz)
+            lower = np.flatnonzero(f2u[:-1] == self.nnz)
             U = sp.csr_matrix((np.arange(1, self.nnz + 1, dtype=np.int64), self.indices,
                                self.indptr), shape=(self.n, self.n))
             L = sp.tril(U.T.tocsr(), -1, format="csr")
@@ -677,10 +661,8 @@ class UpperLayout:
             if not ok:
                 self._sym = False
             else:
-                sym = np.empty(pat.nnz + 1, dtype=f2u.dtype)
-                sym[:-1] = f2u
+                sym = f2u.copy()
                 sym[lower] = L.data - 1
-                sym[-1] = self.nnz
                 self._sym = sym
         return None if self._sym is False else self._sym
 

@@ -136,15 +136,10 @@ class BlockMap:
         """Equation arrays for the sparse pattern (one or two blocks)."""
         return [self.eq_pure] if self.all_pure else [self.eq_pure, self.eq_rig]
 
-    def rig_coefficients(self, C: np.ndarray) -> np.ndarray:
-        lm0 = np.where(self.lm[self.rig] >= 0, self.lm[self.rig], 0)
-        Cr = C[lm0]                                        # (nr, k, 4)
-        return np.where(self.lm[self.rig][..., None] >= 0, Cr, 0.0)
-
     def rig_transform(self, C: np.ndarray) -> np.ndarray:
         """T (nr, k, W): node DOF i of a rigid-touching row = Σ_w T[i, w] · generalised DOF
-        ``g_rig[w]`` (the coefficients :meth:`rig_coefficients` placed by ``pos_rig``; the
-        entries that land somewhere are found once, then each call is one gather)."""
+        ``g_rig[w]``: C[lm[i], a] placed at ``pos_rig[i, a]`` (the entries that land somewhere
+        are found once, then each call is one gather)."""
         nr, k, W = len(self.rig), self.k, self.W
         if self._tmap is None:
             lr = self.lm[self.rig]
