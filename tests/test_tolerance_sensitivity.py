@@ -1,10 +1,12 @@
 """tools/tolerance_sensitivity.py: the tightened copies of a reference problem change the
-contact augmentation and Newton tolerances and nothing else."""
+contact augmentation and Newton tolerances and nothing else; the perturbed copies move node
+coordinates by at most one unit in the last place."""
 from __future__ import annotations
 
 import importlib.util
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -49,3 +51,36 @@ def test_unknown_problem_is_a_clear_error(capsys):
         _tool().main(["co99"])
     assert e.value.code == 2
     assert "no FEBio reference problem co99" in capsys.readouterr().err
+
+
+@needs_shared
+def test_perturbed_model_moves_coordinates_by_at_most_one_ulp():
+    tool = _tool()
+    given = tool.tightened_model("mi31", 1.0, 1.0, None)
+    a, b = tool.perturbed_model("mi31", 1), tool.perturbed_model("mi31", 1)
+    c0, c1 = given.mesh.coords, a.mesh.coords
+    assert np.array_equal(c1, b.mesh.coords)                       # one seed, one copy
+    assert not np.array_equal(c1, tool.perturbed_model("mi31", 2).mesh.coords)
+    ulp = np.spacing(np.abs(c0))
+    moved = c1 != c0
+    assert np.all(np.abs(c1 - c0) <= ulp)
+    assert 0.5 < moved.mean() < 0.8                               # about two in three move
+    assert (c1 > c0).any() and (c1 < c0).any()
+    assert np.all(c1[c0 == 0.0] == 0.0)                           # no denormals made up
+    assert a.control["solver"].params == given.control["solver"].params
+    assert a.output.logfile == []
+
+
+@needs_shared
+def test_perturbed_runs_follow_the_tolerance_variants():
+    labels = [label for label, _ in _tool().variants("mi31", 2)]
+    assert labels == ["as given", "aug tol / 10", "aug + Newton tol / 10",
+                      "coordinates ± 1 ulp (seed 1)", "coordinates ± 1 ulp (seed 2)"]
+
+
+@needs_shared
+def test_negative_perturbation_count_is_a_clear_error(capsys):
+    with pytest.raises(SystemExit) as e:
+        _tool().main(["mi31", "--perturb", "-1"])
+    assert e.value.code == 2
+    assert "--perturb must be 0 or more, got -1" in capsys.readouterr().err
