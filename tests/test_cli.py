@@ -79,3 +79,23 @@ def test_solve_writes_log_plot_and_vtu_next_to_input(tmp_path, capsys):
     assert len(pf.times) == 5 and pf.times[-1] == 1.0
     assert abs(pf.nodal("displacement")[1, 0] - 0.3) < 1e-6
     assert (tmp_path / "cube.pvd").exists() and (tmp_path / "cube_0004.vtu").exists()
+
+
+def test_command_line_does_not_load_the_fitting_stack():
+    # the parser lists `febkit fit`, whose package loads scipy.optimize and scipy.stats
+    # (1.5 s) only when a fitting name is first used, not for `febkit solve`
+    code = ("import sys, febkit.cli as c; c.build_parser(); "
+            "print(sorted(m for m in ('scipy.optimize', 'scipy.stats', 'febkit.fit.fitting') "
+            "if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
+def test_fit_package_names_load_on_first_use():
+    import febkit.fit as fit_pkg
+    from febkit.fit import THESIS_TABLE_2_1, fit, presets
+    from febkit.fit.fitting import fit as fit_fn
+    assert fit is fit_fn and presets.THESIS_TABLE_2_1 is THESIS_TABLE_2_1
+    assert set(fit_pkg.__all__) <= set(dir(fit_pkg))
+    with pytest.raises(AttributeError, match="no attribute 'nonesuch'"):
+        fit_pkg.nonesuch
