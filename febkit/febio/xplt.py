@@ -405,12 +405,20 @@ def read_chunks(data: bytes) -> list[Chunk]:
 
 
 def _serialize(ch: Chunk, out: bytearray) -> None:
-    out += struct.pack("<II", ch.id, ch.payload_size())
+    # the size is patched in once the payload is written: asking each branch for its
+    # payload_size() walks its subtree again at every level (the knee sample's header:
+    # 18 ms that way, 9 ms this way, the same bytes)
+    start = len(out)
+    out += _NO_HEADER
     if ch.children is None:
         out += ch.data or b""
     else:
         for c in ch.children:
             _serialize(c, out)
+    struct.pack_into("<II", out, start, ch.id, len(out) - start - 8)
+
+
+_NO_HEADER = bytes(8)
 
 
 def write_chunks(chunks: Sequence[Chunk], compress: bool = False) -> bytes:
