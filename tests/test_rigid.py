@@ -264,3 +264,34 @@ def test_rigid_touching_blocks_are_condensed_onto_their_generalised_dofs():
                     if dm.G[d, p] >= 0:
                         want[list(bm.g_rig[r]).index(dm.G[d, p])] = C2[d, p]
             np.testing.assert_array_equal(T2[r, i], want)
+
+
+def test_compiled_condensation_equals_the_dense_products_for_any_matrix(monkeypatch):
+    """Tᵀ K T by the compiled kernel (T's at most 4 entries per row) equals the dense batched
+    products for unsymmetric matrices (frictional contact blocks) too, and the numpy path
+    gives the dense result when the kernels are off."""
+    from febkit.mechanics import kernels
+    from febkit.solver.dofs import BlockMap, DofMap
+
+    if not kernels.available():
+        pytest.skip("numba kernels unavailable")
+    nn, nb = 9, 2
+    node_body = np.array([-1, 0, 0, 0, -1, 1, 1, -1, 1])
+    ng = 3 * nn + 6 * nb
+    fixed = np.zeros(ng, bool)
+    fixed[[3 * 4 + 2, 3 * 7]] = True
+    dm = DofMap(nn, nb, node_body, fixed, np.zeros(ng, bool))
+    rng = np.random.default_rng(7)
+    C = dm.coefficients(rng.standard_normal((nn, 3)), rng.standard_normal((nb, 3)))
+    conn = rng.integers(0, nn, (300, 4))
+    conn[::7, 3] = -1                                            # padded rows
+    lm = np.where(conn[:, :, None] >= 0, 3 * conn[:, :, None] + np.arange(3), -1).reshape(300, -1)
+    bm = BlockMap(lm, dm)
+    assert len(bm.rig) > 250
+    K = rng.standard_normal((300, 12, 12))                      # not symmetric
+    got = bm.rig_matrix(K, C)
+    ref = bm.rig_matrix_dense(K, C)
+    assert got.shape == ref.shape == (len(bm.rig), bm.W, bm.W)
+    np.testing.assert_allclose(got, ref, rtol=1e-13, atol=1e-13 * np.abs(ref).max())
+    monkeypatch.setitem(kernels._STATE, "ok", False)
+    np.testing.assert_array_equal(bm.rig_matrix(K, C), ref)

@@ -1093,3 +1093,39 @@ def block_positions(indptr, indices, lm, dump, out):
                 else:
                     out[e, i, j] = lo
     return nmiss
+
+
+@njit(parallel=True, cache=True, nogil=True)
+def rigid_condense(Ke, rows, pos, coef, out):
+    """out[e] = Tᵀ Ke[rows[e]] T for each element row e touching rigid nodes, where the (k, W)
+    map T from generalised to node DOFs has at most 4 entries per node DOF i: coef[e, i, a] in
+    column pos[e, i, a] (columns ≥ W: none). With T that sparse, K T costs k·k·4 and Tᵀ(K T)
+    k·4·W multiply-adds instead of the dense products' k·k·W + k·W·W (hex8 against one body:
+    2.3k instead of 19k)."""
+    nr, k = pos.shape[0], pos.shape[1]
+    W = out.shape[1]
+    nchunk = (nr + 63) // 64
+    for ch in prange(nchunk):
+        M = np.empty((k, W))                   # K T, one buffer per 64 elements
+        for e in range(64 * ch, min(nr, 64 * ch + 64)):
+            Kr = Ke[rows[e]]
+            for i in range(k):
+                for v in range(W):
+                    M[i, v] = 0.0
+            for i in range(k):
+                for j in range(k):
+                    kij = Kr[i, j]
+                    for b in range(4):
+                        v = pos[e, j, b]
+                        if v < W:
+                            M[i, v] += kij * coef[e, j, b]
+            for w in range(W):
+                for v in range(W):
+                    out[e, w, v] = 0.0
+            for i in range(k):
+                for a in range(4):
+                    w = pos[e, i, a]
+                    if w < W:
+                        ca = coef[e, i, a]
+                        for v in range(W):
+                            out[e, w, v] += ca * M[i, v]

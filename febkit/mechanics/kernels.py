@@ -211,6 +211,19 @@ def block_positions(indptr, indices, lm, dump, dtype):
     return out, int(nmiss)
 
 
+def rigid_condense(Ke, rows, pos, coef, W):
+    """(nr, W, W) Tᵀ Ke[rows[e]] T per element row e, T given sparsely: coef[e, i, a] in
+    column pos[e, i, a] (≥ W: none) of node DOF i's row (see
+    :meth:`febkit.solver.dofs.BlockMap.rig_matrix`), or None without the kernels or when the
+    arrays do not fit them."""
+    if not available() or Ke.dtype != np.float64:
+        return None
+    out = np.empty((len(rows), W, W))
+    _STATE["condense"](np.ascontiguousarray(Ke), np.ascontiguousarray(rows, np.int64),
+                       np.ascontiguousarray(pos, np.int64), np.ascontiguousarray(coef), out)
+    return out
+
+
 def set_threads(n: int | None = None) -> None:
     """Set numba's thread count (FEBKIT_THREADS when n is None; nothing if unset)."""
     if n is None:
@@ -236,6 +249,7 @@ def _build():
     _STATE["scatter_colored"] = nb.scatter_add_colored
     _STATE["colors"] = nb.chunk_colors
     _STATE["positions"] = nb.block_positions
+    _STATE["condense"] = nb.rigid_condense
     return nb.kernel
 
 

@@ -141,18 +141,33 @@ class BlockMap:
         ``g_rig[w]``: C[lm[i], a] placed at ``pos_rig[i, a]`` (the entries that land somewhere
         are found once, then each call is one gather)."""
         nr, k, W = len(self.rig), self.k, self.W
+        flat, _, src, _ = self._transform_map()
+        T = np.zeros((nr, k, W + 1))
+        T.reshape(-1)[flat] = np.ascontiguousarray(C).reshape(-1)[src]
+        return T[:, :, :W]
+
+    def _transform_map(self):
+        """Where the entries of C that land in T go (flat into (nr, k, W + 1) and into
+        ``pos_rig``'s (nr, k, 4)), where they come from (flat into C), and ``pos_rig`` with
+        W for every entry that does not land: found once."""
         if self._tmap is None:
+            nr, k, W = len(self.rig), self.k, self.W
             lr = self.lm[self.rig]
             pos = self.pos_rig                                 # (nr, k, 4)
             land = (pos < W) & (lr[..., None] >= 0)
             row = np.arange(nr)[:, None, None] * k + np.arange(k)[None, :, None]
             flat = (row * (W + 1) + pos)[land]
             src = (np.maximum(lr, 0)[..., None] * 4 + np.arange(4))[land]
-            self._tmap = (flat, src)
-        flat, src = self._tmap
-        T = np.zeros((nr, k, W + 1))
-        T.reshape(-1)[flat] = np.ascontiguousarray(C).reshape(-1)[src]
-        return T[:, :, :W]
+            self._tmap = (flat, np.flatnonzero(land), src, np.where(land, pos, W))
+        return self._tmap
+
+    def rig_coefficients(self, C: np.ndarray):
+        """T in sparse form: (pos, coef), both (nr, k, 4) — node DOF i of rigid-touching row
+        e = Σ_a coef[e, i, a] · generalised DOF ``g_rig[e, pos[e, i, a]]`` (pos = W: none)."""
+        _, at, src, pos = self._transform_map()
+        coef = np.zeros(pos.shape)
+        coef.reshape(-1)[at] = np.ascontiguousarray(C).reshape(-1)[src]
+        return pos, coef
 
     def add_vector(self, Rg: np.ndarray, fe: np.ndarray, C: np.ndarray | None, sign=1.0):
         """Rg[generalised] += sign · Tᵀ fe."""
@@ -165,7 +180,19 @@ class BlockMap:
             np.add.at(Rg, self.g_rig[m], sign * v[m])
 
     def rig_matrix(self, Ke: np.ndarray, C: np.ndarray) -> np.ndarray:
-        """Tᵀ K T for the rows touching rigid nodes: (nr, W, W)."""
+        """Tᵀ K T for the rows touching rigid nodes: (nr, W, W) — compiled with T's sparsity
+        (at most 4 entries per node DOF) when the kernels are available, else dense."""
+        from ..mechanics import kernels
+
+        if kernels.available():
+            pos, coef = self.rig_coefficients(C)
+            out = kernels.rigid_condense(Ke, self.rig, pos, coef, self.W)
+            if out is not None:
+                return out
+        return self.rig_matrix_dense(Ke, C)
+
+    def rig_matrix_dense(self, Ke: np.ndarray, C: np.ndarray) -> np.ndarray:
+        """Tᵀ K T by dense batched products (the numpy path, and the reference)."""
         T = self.rig_transform(C)
         return np.matmul(np.matmul(T.transpose(0, 2, 1), Ke[self.rig]), T)
 
