@@ -231,3 +231,63 @@ def test_solve_transpose_all_backends():
         ls.factor(A)
         np.testing.assert_allclose(A.T @ ls.solve_transpose(b), b, atol=1e-10)
         np.testing.assert_allclose(A @ ls.solve(b), b, atol=1e-10)
+
+
+class _FakeMKL:
+    """A stand-in for the loaded mkl_rt: its file name, and MKL_Set_Threading_Layer."""
+
+    def __init__(self, path):
+        self._name = str(path)
+        self.calls = []
+
+    def MKL_Set_Threading_Layer(self, v):
+        self.calls.append(v)
+        return v
+
+
+def test_threading_layer_left_to_the_user_or_to_mkl_when_tbb_is_missing(tmp_path, monkeypatch):
+    from febkit.solver import linear
+
+    monkeypatch.setattr(linear, "THREADING", {"layer": None, "reason": ""})
+    (tmp_path / "libmkl_rt.so.2").write_bytes(b"")
+    lib = _FakeMKL(tmp_path / "libmkl_rt.so.2")
+    monkeypatch.setenv("MKL_THREADING_LAYER", "INTEL")
+    linear._select_threading_layer(lib)
+    assert linear.THREADING == {"layer": "default", "reason": "MKL_THREADING_LAYER is set"}
+    monkeypatch.delenv("MKL_THREADING_LAYER")
+    monkeypatch.setenv("FEBKIT_THREADS", "1")           # a thread count MKL must honour
+    linear._select_threading_layer(lib)
+    assert linear.THREADING == {"layer": "default", "reason": "FEBKIT_THREADS is set"}
+    monkeypatch.delenv("FEBKIT_THREADS")
+    linear._select_threading_layer(lib)                 # no TBB layer beside the library
+    assert linear.THREADING["layer"] == "default" and "no oneTBB layer" in linear.THREADING["reason"]
+    # the files exist but libtbb does not load: MKL is not told to use a layer it would abort on
+    (tmp_path / "libmkl_tbb_thread.so.2").write_bytes(b"")
+    (tmp_path / "libtbb.so.12").write_bytes(b"not a library")
+    linear._select_threading_layer(lib)
+    assert linear.THREADING["layer"] == "default" and "not loadable" in linear.THREADING["reason"]
+    assert lib.calls == []
+
+
+@needs_pardiso
+def test_pardiso_runs_on_the_tbb_layer_and_repeats_itself_bit_for_bit():
+    import glob
+    import os
+
+    from febkit.solver import linear
+
+    lib = linear._pardiso_lib()[0]
+    libdir = os.path.dirname(os.path.realpath(lib._name))
+    if (os.environ.get("MKL_THREADING_LAYER") or os.environ.get("FEBKIT_THREADS")
+            or not glob.glob(os.path.join(libdir, "libtbb.so.1*"))):
+        pytest.skip("MKL's threading layer is the user's choice here, or oneTBB is absent")
+    assert linear.THREADING["layer"] == "tbb", linear.THREADING
+    A, b = spd(1000, 5)
+    xs = []
+    for _ in range(3):
+        ls = make_linear_solver("pardiso", symmetric=True)
+        ls.factor(A)
+        xs.append(ls.solve(b))
+    for x in xs[1:]:
+        np.testing.assert_array_equal(x, xs[0])
+    np.testing.assert_allclose(A @ xs[0], b, atol=1e-8 * np.abs(b).max())

@@ -124,6 +124,7 @@ def _pardiso_lib():
 
         ps = pypardiso.PyPardisoSolver()
         lib = ps.libmkl
+    _select_threading_layer(lib)
     pt_type = (ctypes.c_int64, np.int64) if ctypes.sizeof(ctypes.c_void_p) == 8 else \
         (ctypes.c_int32, np.int32)
     f = lib.pardiso
@@ -133,6 +134,51 @@ def _pardiso_lib():
     f.restype = None
     _PARDISO_LIB = (lib, f, pt_type)
     return _PARDISO_LIB
+
+
+#: MKL_Set_Threading_Layer's value for oneTBB (mkl_service.h: INTEL 0, SEQUENTIAL 1, PGI 2,
+#: GNU 3, TBB 4)
+MKL_THREADING_TBB = 4
+#: the threading layer :func:`_pardiso_lib` chose ("tbb", or "default": MKL's own choice,
+#: Intel OpenMP) and why
+THREADING = {"layer": None, "reason": ""}
+
+
+def _select_threading_layer(lib) -> None:
+    """Run MKL on oneTBB, the thread pool numba's parallel kernels use, instead of its default
+    Intel OpenMP pool. With two pools on two cores the OpenMP worker kept running beside
+    numba's (3.2 s of CPU in a 16 s solve of the layered knee, where PARDISO was set to one
+    thread): one shared pool measured 14 % less wall time on the layered knee (median of 3),
+    7–20 % on co28 and co07, the same steps and iterations, and results that are again the
+    same bit for bit from run to run. On oneTBB, MKL sizes PARDISO's parallelism by TBB's own
+    pool: a solver's ``threads`` (and ``SMALL_N``) no longer apply. Called right after loading
+    the library, before any MKL call fixes the layer. Left alone when ``MKL_THREADING_LAYER``
+    is set (the user's choice), when ``FEBKIT_THREADS`` is (a thread count MKL must honour),
+    or when MKL's TBB layer or libtbb is not next to the library: MKL aborts the process when
+    it cannot load the layer it was told to use."""
+    for var in ("MKL_THREADING_LAYER", "FEBKIT_THREADS"):
+        if os.environ.get(var):
+            THREADING.update(layer="default", reason=f"{var} is set")
+            return
+    try:
+        libdir = os.path.dirname(os.path.realpath(lib._name))
+        import glob
+
+        layer = glob.glob(os.path.join(libdir, "libmkl_tbb_thread.so*"))
+        tbb = sorted(glob.glob(os.path.join(libdir, "libtbb.so.1*")))
+        f = getattr(lib, "MKL_Set_Threading_Layer", None)
+        if not (layer and tbb and f is not None):
+            THREADING.update(layer="default", reason=f"no oneTBB layer in {libdir}")
+            return
+        ctypes.CDLL(tbb[0], mode=ctypes.RTLD_GLOBAL)     # found by MKL's own dlopen
+        f.argtypes = [ctypes.c_int]
+        f.restype = ctypes.c_int
+        got = f(MKL_THREADING_TBB)
+    except (OSError, TypeError, AttributeError) as e:
+        THREADING.update(layer="default", reason=f"oneTBB not loadable: {e}")
+        return
+    THREADING.update(layer="tbb" if got == MKL_THREADING_TBB else "default",
+                     reason="" if got == MKL_THREADING_TBB else f"MKL kept layer {got}")
 
 
 def pardiso_available() -> bool:
@@ -353,7 +399,10 @@ class PardisoSolver(LinearSolver):
     # -- low level -----------------------------------------------------------------------
     #: below this many equations PARDISO runs single-threaded unless ``threads`` /
     #: FEBKIT_THREADS say otherwise: on these sizes a second thread gains little on an idle
-    #: 2-core machine and loses 30–40 % when other jobs share it (measured on fi04, 3.5k eqs)
+    #: 2-core machine and loses 30–40 % when other jobs share it (measured on fi04, 3.5k eqs,
+    #: with MKL's OpenMP layer). On the oneTBB layer (:func:`_select_threading_layer`, the
+    #: default where the mkl wheel provides it) MKL ignores these counts: there fi04 took
+    #: 1.52 s against 1.69 s (bench.py, median of 3), no small problem took longer
     SMALL_N = 20000
 
     def _set_threads(self):

@@ -48,9 +48,11 @@ KNOWN_OFF = {
             "searched again (flipping those terms reproduces its Fx/My/Mz at all 14 steps "
             "to 1.2e-8); no deterministic rule matches it",
     "co37": "path decided by round-off (facet-on-facet augmented Lagrangian): a 1e-10 change "
-            "of the penalty gives either FEBio's 345 iterations and du 1e-7 (as now on "
-            "x86-64 with the numba kernels), or 348 and ds 1.5e-3 (a near-miss displacement "
-            "test at step 8)",
+            "of the penalty gives either FEBio's 345 iterations and du 1e-7, or 348 and ds "
+            "1.5e-3 (a near-miss displacement test at step 8). The linear solver's round-off "
+            "decides it too: PARDISO on MKL's oneTBB layer (febkit's default) and PARDISO on "
+            "one OpenMP thread throughout (MKL_NUM_THREADS=1, as FEBio's reference run) both "
+            "give 348; only MKL's OpenMP layer with its default thread count gave 345",
     "co38": "7e-3 of max |u|, 14 (14) steps, 81 vs 84 iterations (sliding-elastic augmented "
             "Lagrangian, Ogden unconstrained billet between rigid dies; the surfaces start "
             "exactly touching, 80 points per contact with |g| < 1e-15). Both runs fail step 1 "
