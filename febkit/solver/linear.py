@@ -148,9 +148,9 @@ def _select_threading_layer(lib) -> None:
     """Run MKL on oneTBB, the thread pool numba's parallel kernels use, instead of its default
     Intel OpenMP pool. With two pools on two cores the OpenMP worker kept running beside
     numba's (3.2 s of CPU in a 16 s solve of the layered knee, where PARDISO was set to one
-    thread): one shared pool measured 14 % less wall time on the layered knee (median of 3),
-    7–20 % on co28 and co07, the same steps and iterations, and results that are again the
-    same bit for bit from run to run. On oneTBB, MKL sizes PARDISO's parallelism by TBB's own
+    thread): one shared pool measured 20 % less wall time on the layered knee (medians of 5
+    runs alternated with the old setting), 14 % on co07 and 7 % on co28, the same steps and
+    iterations, and results that are again the same bit for bit from run to run. On oneTBB, MKL sizes PARDISO's parallelism by TBB's own
     pool: a solver's ``threads`` (and ``SMALL_N``) no longer apply. Called right after loading
     the library, before any MKL call fixes the layer. Left alone when ``MKL_THREADING_LAYER``
     is set (the user's choice), when ``FEBKIT_THREADS`` is (a thread count MKL must honour),
