@@ -35,3 +35,13 @@ def test_coloured_block_is_timed_straight_from_the_kernel(monkeypatch):
     monkeypatch.setattr(SparsePattern, "PARALLEL_MIN_ELEMENTS", 0)
     d = _bench().throughput(600, runs=1)
     assert d["direct"] is True and d["kernel"] is True
+
+
+def test_header_names_the_mkl_threading_layer():
+    from febkit.solver import linear
+
+    s = _bench().mkl_threading()
+    if not linear.pardiso_available():
+        assert s == "no MKL"
+    else:
+        assert s.split()[0] in ("tbb", "default") and s.split()[0] == linear.THREADING["layer"]

@@ -55,6 +55,16 @@ def child(name: str) -> None:
                       "steps": res.time_steps, "termination": res.termination, "rss_mb": rss}))
 
 
+def mkl_threading() -> str:
+    """The threading layer febkit runs MKL on here (what the child processes will choose)."""
+    from febkit.solver import linear
+
+    if not linear.pardiso_available():
+        return "no MKL"
+    t = linear.THREADING
+    return t["layer"] + (f" ({t['reason']})" if t["reason"] else "")
+
+
 def reference(name: str) -> dict:
     p = SHARED / "febio-reference" / "results" / name / "summary.json"
     return json.loads(p.read_text()) if p.exists() else {}
@@ -194,7 +204,8 @@ def main(argv=None):
         return child(a.child)
     print(f"# load average before: {os.getloadavg()[0]:.2f}  ({os.cpu_count()} cores; "
           f"FEBKIT_THREADS={os.environ.get('FEBKIT_THREADS', 'unset')}, "
-          f"FEBKIT_KERNELS={os.environ.get('FEBKIT_KERNELS', 'auto')})")
+          f"FEBKIT_KERNELS={os.environ.get('FEBKIT_KERNELS', 'auto')}, "
+          f"MKL threading: {mkl_threading()})")
     if not a.throughput_only:
         names = a.names
         if a.all:
