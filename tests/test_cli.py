@@ -83,7 +83,7 @@ def test_solve_writes_log_plot_and_vtu_next_to_input(tmp_path, capsys):
 
 def test_command_line_does_not_load_the_fitting_stack():
     # the parser lists `febkit fit`, whose package loads scipy.optimize and scipy.stats
-    # (1.5 s) only when a fitting name is first used, not for `febkit solve`
+    # (0.5–0.8 s) only when a fitting name is first used, not for `febkit solve`
     code = ("import sys, febkit.cli as c; c.build_parser(); "
             "print(sorted(m for m in ('scipy.optimize', 'scipy.stats', 'febkit.fit.fitting') "
             "if m in sys.modules))")

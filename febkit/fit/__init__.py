@@ -9,7 +9,8 @@ import importlib
 
 #: public name -> the submodule defining it. Imported on first use (PEP 562), so that
 #: ``febkit solve``, whose command line lists ``febkit fit`` among its sub-commands, does not
-#: load scipy.optimize and scipy.stats (1.5 s of a 2.5 s small solve from the command line)
+#: load scipy.optimize and scipy.stats (0.5–0.8 s of a 2.5–3.0 s small solve from the
+#: command line)
 _SOURCES = {
     "febio_xml": ("febio_parameters", "material_xml"),
     "fitting": ("FitError", "FitResult", "StartRecord", "default_valid_range", "fit", "solve_lsi"),
