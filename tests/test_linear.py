@@ -260,7 +260,8 @@ def test_threading_layer_left_to_the_user_or_to_mkl_when_tbb_is_missing(tmp_path
     assert linear.THREADING == {"layer": "default", "reason": "FEBKIT_THREADS is set"}
     monkeypatch.delenv("FEBKIT_THREADS")
     linear._select_threading_layer(lib)                 # no TBB layer beside the library
-    assert linear.THREADING["layer"] == "default" and "no oneTBB layer" in linear.THREADING["reason"]
+    assert linear.THREADING["layer"] == "default"
+    assert "no oneTBB layer" in linear.THREADING["reason"]
     # the files exist but libtbb does not load: MKL is not told to use a layer it would abort on
     (tmp_path / "libmkl_tbb_thread.so.2").write_bytes(b"")
     (tmp_path / "libtbb.so.12").write_bytes(b"not a library")

@@ -150,9 +150,10 @@ def _select_threading_layer(lib) -> None:
     numba's (3.2 s of CPU in a 16 s solve of the layered knee, where PARDISO was set to one
     thread): one shared pool measured 20 % less wall time on the layered knee (medians of 5
     runs alternated with the old setting), 14 % on co07 and 7 % on co28, the same steps and
-    iterations, and results that are again the same bit for bit from run to run. On oneTBB, MKL sizes PARDISO's parallelism by TBB's own
-    pool: a solver's ``threads`` (and ``SMALL_N``) no longer apply. Called right after loading
-    the library, before any MKL call fixes the layer. Left alone when ``MKL_THREADING_LAYER``
+    iterations, and results that are again the same bit for bit from run to run. On oneTBB,
+    MKL sizes PARDISO's parallelism by TBB's own pool: a solver's ``threads`` (and
+    ``SMALL_N``) no longer apply. Called right after loading the library, before any MKL
+    call fixes the layer. Left alone when ``MKL_THREADING_LAYER``
     is set (the user's choice), when ``FEBKIT_THREADS`` is (a thread count MKL must honour),
     or when MKL's TBB layer or libtbb is not next to the library: MKL aborts the process when
     it cannot load the layer it was told to use."""
