@@ -255,10 +255,11 @@ def test_threading_layer_left_to_the_user_or_to_mkl_when_tbb_is_missing(tmp_path
     linear._select_threading_layer(lib)
     assert linear.THREADING == {"layer": "default", "reason": "MKL_THREADING_LAYER is set"}
     monkeypatch.delenv("MKL_THREADING_LAYER")
-    monkeypatch.setenv("FEBKIT_THREADS", "1")           # a thread count MKL must honour
-    linear._select_threading_layer(lib)
-    assert linear.THREADING == {"layer": "default", "reason": "FEBKIT_THREADS is set"}
-    monkeypatch.delenv("FEBKIT_THREADS")
+    for var in ("FEBKIT_THREADS", "MKL_NUM_THREADS"):   # a thread count MKL must honour
+        monkeypatch.setenv(var, "1")
+        linear._select_threading_layer(lib)
+        assert linear.THREADING == {"layer": "default", "reason": f"{var} is set"}
+        monkeypatch.delenv(var)
     linear._select_threading_layer(lib)                 # no TBB layer beside the library
     assert linear.THREADING["layer"] == "default"
     assert "no oneTBB layer" in linear.THREADING["reason"]
@@ -279,7 +280,8 @@ def test_pardiso_runs_on_the_tbb_layer_and_repeats_itself_bit_for_bit():
 
     lib = linear._pardiso_lib()[0]
     libdir = os.path.dirname(os.path.realpath(lib._name))
-    if (os.environ.get("MKL_THREADING_LAYER") or os.environ.get("FEBKIT_THREADS")
+    if (any(os.environ.get(v) for v in ("MKL_THREADING_LAYER", "FEBKIT_THREADS",
+                                         "MKL_NUM_THREADS"))
             or not glob.glob(os.path.join(libdir, "libtbb.so.1*"))):
         pytest.skip("MKL's threading layer is the user's choice here, or oneTBB is absent")
     assert linear.THREADING["layer"] == "tbb", linear.THREADING

@@ -153,11 +153,13 @@ def _select_threading_layer(lib) -> None:
     iterations, and results that are again the same bit for bit from run to run. On oneTBB,
     MKL sizes PARDISO's parallelism by TBB's own pool: a solver's ``threads`` (and
     ``SMALL_N``) no longer apply. Called right after loading the library, before any MKL
-    call fixes the layer. Left alone when ``MKL_THREADING_LAYER``
-    is set (the user's choice), when ``FEBKIT_THREADS`` is (a thread count MKL must honour),
-    or when MKL's TBB layer or libtbb is not next to the library: MKL aborts the process when
-    it cannot load the layer it was told to use."""
-    for var in ("MKL_THREADING_LAYER", "FEBKIT_THREADS"):
+    call fixes the layer. Left alone when ``MKL_THREADING_LAYER`` is set (the user's
+    choice), when ``FEBKIT_THREADS`` or ``MKL_NUM_THREADS`` is (a thread
+    count MKL must honour, which its TBB layer would not: Dask's worker processes, those of
+    ``febkit sweep``, get ``MKL_NUM_THREADS=1``), or when MKL's TBB layer or libtbb is not
+    next to the library: MKL aborts the process when it cannot load the layer it was told
+    to use."""
+    for var in ("MKL_THREADING_LAYER", "FEBKIT_THREADS", "MKL_NUM_THREADS"):
         if os.environ.get(var):
             THREADING.update(layer="default", reason=f"{var} is set")
             return
