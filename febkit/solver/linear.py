@@ -42,6 +42,7 @@ inertia are kept in :attr:`LinearSolver.stats` (``perturbed_pivots``, ``positive
 from __future__ import annotations
 
 import ctypes
+import glob
 import os
 import time
 import warnings
@@ -89,7 +90,6 @@ def _mkl_candidates():
     env = os.environ.get("PYPARDISO_MKL_RT")
     if env:
         return [env]
-    import glob
     import site
     import sys
 
@@ -165,8 +165,6 @@ def _select_threading_layer(lib) -> None:
             return
     try:
         libdir = os.path.dirname(os.path.realpath(lib._name))
-        import glob
-
         layer = glob.glob(os.path.join(libdir, "libmkl_tbb_thread.so*"))
         tbb = sorted(glob.glob(os.path.join(libdir, "libtbb.so.1*")))
         f = getattr(lib, "MKL_Set_Threading_Layer", None)
